@@ -1,0 +1,150 @@
+"""Per-aircraft observation vectors (float32, fixed size, zero-padded).
+
+Layout of one aircraft's vector (length ``OWN_DIM + K * NEIGHBOUR_DIM``):
+
+own (13):
+    0-2  goal position relative to the aircraft, in its heading frame (forward, left, up),
+         horizontal / L_goal, vertical / (L_goal * S_v / S_h); L_goal = workspace radius
+    3    3D distance to goal / L_goal (vertical scaled as above)
+    4-5  sin, cos of (goal_heading - heading)
+    6-7  u / u_d, w / u_d
+    8-12 limits in use: u_min / u_d, u_max / u_d, tan(alpha_C), tan(alpha_D),
+         omega_max * R_s / u_d (turn capability over the time to cross the sensing radius)
+per neighbour k < K (8 each), the K nearest active aircraft within the sensing radius R_s
+(distance with vertical scaled by S_h / S_v), nearest first:
+    0-2  relative position in the own heading frame / R_s (vertical scaled by S_h / S_v)
+    3-5  relative velocity in the own heading frame / u_d
+    6    normalised separation s_ij = max(d_h / S_h, |dz| / S_v) (< 1 is a loss of separation)
+    7    presence mask (1 present, 0 padding; padded slots are all zero)
+
+Every entry is clipped to [-obs_clip, obs_clip], the bounds of the observation Box, so the
+observation is always finite and inside its space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+OWN_DIM = 13
+NEIGHBOUR_DIM = 8
+
+
+def observation_size(n_neighbours: int) -> int:
+    """Length of one aircraft's observation for K = ``n_neighbours``."""
+    return OWN_DIM + n_neighbours * NEIGHBOUR_DIM
+
+
+def nearest_neighbours(
+    pos_scaled: np.ndarray, active: np.ndarray, k: int, radius: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """K nearest active neighbours within ``radius`` of every aircraft.
+
+    Args:
+        pos_scaled: (N, 3) positions with the vertical axis scaled by S_h / S_v.
+        active: (N,) bool. k: neighbours wanted. radius: sensing radius.
+
+    Returns:
+        (idx (N, k) int64, -1 where absent; dist (N, k) float64, inf where absent).
+    """
+    n = pos_scaled.shape[0]
+    if k == 0 or n < 2:
+        return np.full((n, k), -1, dtype=np.int64), np.full((n, k), np.inf)
+    if n <= 64:
+        diff = pos_scaled[None, :, :] - pos_scaled[:, None, :]
+        d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
+        bad = ~(active[None, :] & active[:, None])
+        np.fill_diagonal(bad, True)
+        d[bad | (d > radius)] = np.inf
+        kk = min(k, n - 1)
+        order = np.argsort(d, axis=1, kind="stable")[:, :kk]
+        dist = np.take_along_axis(d, order, axis=1)
+        idx = np.where(np.isfinite(dist), order, -1)
+    else:
+        from scipy.spatial import cKDTree
+
+        act = np.flatnonzero(active)
+        idx = np.full((n, k), -1, dtype=np.int64)
+        dist = np.full((n, k), np.inf)
+        if act.size >= 2:
+            tree = cKDTree(pos_scaled[act])
+            kk = min(k + 1, act.size)
+            dd, ii = tree.query(pos_scaled[act], k=kk, distance_upper_bound=radius)
+            dd, ii = dd.reshape(act.size, kk)[:, 1:], ii.reshape(act.size, kk)[:, 1:]  # drop self
+            ok = np.isfinite(dd)
+            ii = np.where(ok, act[np.minimum(ii, act.size - 1)], -1)
+            idx[act, : kk - 1] = ii
+            dist[act, : kk - 1] = dd
+    if idx.shape[1] < k:  # fewer aircraft than K: pad
+        pad = k - idx.shape[1]
+        idx = np.pad(idx, ((0, 0), (0, pad)), constant_values=-1)
+        dist = np.pad(dist, ((0, 0), (0, pad)), constant_values=np.inf)
+    return idx, dist
+
+
+def build_observations(
+    pos: np.ndarray,
+    heading: np.ndarray,
+    vel: np.ndarray,
+    u: np.ndarray,
+    w: np.ndarray,
+    goal: np.ndarray,
+    goal_heading: np.ndarray,
+    active: np.ndarray,
+    static_own: np.ndarray,
+    u_desired: np.ndarray,
+    sep_h: np.ndarray,
+    sep_v: np.ndarray,
+    v_scale: float,
+    goal_scale: float,
+    sensing_radius: float,
+    k: int,
+    clip: float,
+) -> np.ndarray:
+    """Observations of every slot, (N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
+
+    Args:
+        pos: (N, 3). heading: (N,) rad. vel: (N, 3) current velocities. u, w: (N,).
+        goal: (N, 3). goal_heading: (N,). active: (N,) bool (inactive slots still get
+            their own features, but are never anyone's neighbour).
+        static_own: (N, 5) the constant limit features (entries 8-12).
+        u_desired: (N,). sep_h, sep_v: (N,). v_scale: S_h / S_v used to scale vertical
+            distances. goal_scale: L_goal. sensing_radius: R_s. k: K. clip: bound.
+    """
+    n = pos.shape[0]
+    c, s = np.cos(heading), np.sin(heading)
+    out = np.zeros((n, observation_size(k)), dtype=np.float64)
+    g = goal - pos
+    out[:, 0] = (c * g[:, 0] + s * g[:, 1]) / goal_scale
+    out[:, 1] = (-s * g[:, 0] + c * g[:, 1]) / goal_scale
+    out[:, 2] = g[:, 2] * v_scale / goal_scale
+    out[:, 3] = np.sqrt(out[:, 0] ** 2 + out[:, 1] ** 2 + out[:, 2] ** 2)
+    dh = goal_heading - heading
+    out[:, 4] = np.sin(dh)
+    out[:, 5] = np.cos(dh)
+    out[:, 6] = u / u_desired
+    out[:, 7] = w / u_desired
+    out[:, 8:13] = static_own
+    if k > 0 and n > 1:
+        scaled = pos * np.array([1.0, 1.0, v_scale])
+        idx, _ = nearest_neighbours(scaled, active, k, sensing_radius)
+        present = idx >= 0
+        j = np.where(present, idx, 0)
+        rp = pos[j] - pos[:, None, :]  # (N, K, 3)
+        rv = vel[j] - vel[:, None, :]
+        cc, ss = c[:, None], s[:, None]
+        nb = np.zeros((n, k, NEIGHBOUR_DIM))
+        nb[..., 0] = (cc * rp[..., 0] + ss * rp[..., 1]) / sensing_radius
+        nb[..., 1] = (-ss * rp[..., 0] + cc * rp[..., 1]) / sensing_radius
+        nb[..., 2] = rp[..., 2] * v_scale / sensing_radius
+        ud = u_desired[:, None]
+        nb[..., 3] = (cc * rv[..., 0] + ss * rv[..., 1]) / ud
+        nb[..., 4] = (-ss * rv[..., 0] + cc * rv[..., 1]) / ud
+        nb[..., 5] = rv[..., 2] / ud
+        sh = np.maximum(sep_h[:, None], sep_h[j])
+        sv = np.maximum(sep_v[:, None], sep_v[j])
+        nb[..., 6] = np.maximum(np.hypot(rp[..., 0], rp[..., 1]) / sh, np.abs(rp[..., 2]) / sv)
+        nb[..., 7] = 1.0
+        nb[~present] = 0.0
+        out[:, OWN_DIM:] = nb.reshape(n, k * NEIGHBOUR_DIM)
+    np.clip(out, -clip, clip, out=out)
+    return out.astype(np.float32)

@@ -1,0 +1,53 @@
+"""Named reward terms; the reward of an aircraft is the weighted sum of its terms.
+
+Each term is accumulated over the integration substeps of one env step, per aircraft:
+
+=================  ==========================================================================
+term               value per substep (sign of the default weight)
+=================  ==========================================================================
+progress           (d_before - d_after) / (u_d * dt): 3D distance to goal closed, in units of
+                   one substep at desired speed (1 when flying straight at the goal), (+1)
+los                1 while the aircraft is in loss of separation with anyone, (-1)
+collision          1 on the substep it collides (its episode ends), (-100)
+arrival            1 on the substep it arrives (its episode ends), (+50)
+control_effort     (|omega|/omega_max + |alpha|/alpha_limit + |u - u_d|/(u_max - u_min)) / 3, (-0.05)
+time               1 per substep flown, (-0.01)
+left_workspace     1 on the substep it leaves the workspace (its episode ends), (-100)
+=================  ==========================================================================
+
+Weights come from ``EnvConfig.reward_weights`` (defaults in
+:data:`nfair_env.config.DEFAULT_REWARD_WEIGHTS`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .config import DEFAULT_REWARD_WEIGHTS
+
+REWARD_TERMS: tuple[str, ...] = tuple(DEFAULT_REWARD_WEIGHTS)
+
+
+class RewardAccumulator:
+    """Sums the terms over the substeps of one env step, for N slots."""
+
+    def __init__(self, n: int, weights: dict[str, float]) -> None:
+        self.names = REWARD_TERMS
+        self.weight_vec = np.array([weights[t] for t in REWARD_TERMS])
+        self.terms = np.zeros((n, len(REWARD_TERMS)))
+        self._col = {t: i for i, t in enumerate(REWARD_TERMS)}
+
+    def clear(self) -> None:
+        self.terms[:] = 0.0
+
+    def add(self, name: str, values: np.ndarray) -> None:
+        """Add (N,) values (or a scalar) to term ``name``."""
+        self.terms[:, self._col[name]] += values
+
+    def total(self) -> np.ndarray:
+        """(N,) weighted sum."""
+        return self.terms @ self.weight_vec
+
+    def breakdown(self, slot: int) -> dict[str, float]:
+        """Unweighted terms of one slot (for infos)."""
+        return {t: float(v) for t, v in zip(self.names, self.terms[slot])}

@@ -1,0 +1,84 @@
+"""Scenario registry and loader.
+
+Registered names (``list_scenarios()``): ``paper5``, ``head_on``, ``crossing``, ``circle``,
+``random`` in the paper's normalised frame, and ``head_on_atc``, ``crossing_atc``,
+``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft). ``make_scenario`` also
+accepts a path to a JSON file (see :mod:`nfair_env.scenarios.io`) or a :class:`Scenario`.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from .base import AircraftLimits, Scenario, Workspace
+from .circle import circle
+from .encounters import crossing, head_on
+from .io import load_scenario, save_scenario, scenario_from_dict
+from .paper import paper5
+from .random_traffic import random_traffic
+
+ScenarioFactory = Callable[..., Scenario]
+
+_REGISTRY: dict[str, ScenarioFactory] = {}
+
+
+def register_scenario(name: str, factory: ScenarioFactory) -> None:
+    """Register ``factory(rng, **kwargs) -> Scenario`` under ``name``."""
+    if name in _REGISTRY:
+        raise ValueError(f"scenario {name!r} is already registered")
+    _REGISTRY[name] = factory
+
+
+def list_scenarios() -> list[str]:
+    """Names of the registered scenarios."""
+    return sorted(_REGISTRY)
+
+
+def make_scenario(spec: str | os.PathLike | Scenario, rng: np.random.Generator, **kwargs: Any) -> Scenario:
+    """Build a scenario from a registered name, a JSON path, or return a Scenario as is.
+
+    Args:
+        spec: registered name, path to a ``.json`` file, or a :class:`Scenario`.
+        rng: the env's generator (random families draw from it).
+        kwargs: family options (e.g. ``n_aircraft``); not allowed with a file or object.
+    """
+    if isinstance(spec, Scenario):
+        if kwargs:
+            raise ValueError(f"scenario options {sorted(kwargs)} cannot be applied to a Scenario object")
+        return spec
+    if isinstance(spec, (str, os.PathLike)) and str(spec) in _REGISTRY:
+        return _REGISTRY[str(spec)](rng, **kwargs)
+    if isinstance(spec, (str, os.PathLike)) and (str(spec).endswith(".json") or Path(spec).is_file()):
+        if kwargs:
+            raise ValueError(f"scenario options {sorted(kwargs)} cannot be applied to a scenario file")
+        return load_scenario(spec)
+    raise ValueError(f"unknown scenario {spec!r}; registered: {list_scenarios()}, or a path to a .json file")
+
+
+def _atc(factory: ScenarioFactory) -> ScenarioFactory:
+    @functools.wraps(factory)
+    def build(rng: np.random.Generator, **kw: Any) -> Scenario:
+        return factory(rng, units="si", **kw)
+
+    return build
+
+
+register_scenario("paper5", paper5)
+register_scenario("head_on", head_on)
+register_scenario("crossing", crossing)
+register_scenario("circle", circle)
+register_scenario("random", random_traffic)
+register_scenario("head_on_atc", _atc(head_on))
+register_scenario("crossing_atc", _atc(crossing))
+register_scenario("circle_atc", _atc(circle))
+register_scenario("random_atc", _atc(random_traffic))
+
+__all__ = [
+    "AircraftLimits", "Scenario", "Workspace", "list_scenarios", "load_scenario", "make_scenario",
+    "register_scenario", "save_scenario", "scenario_from_dict",
+]

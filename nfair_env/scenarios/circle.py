@@ -1,0 +1,37 @@
+"""``circle``: N aircraft on a circle, each flying to its antipode, altitudes varied."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .base import Scenario, Workspace
+from .builder import build_scenario
+from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM
+
+
+def circle(
+    rng: np.random.Generator | None = None, n_aircraft: int = 8, units: str = "normalised", **overrides: Any
+) -> Scenario:
+    """N aircraft equally spaced on a circle, each flying to the antipodal point.
+
+    Start altitudes vary as ``z0 + dz * sin(3 theta)``; each goal keeps its aircraft's start
+    altitude, so antipodal partners meet at different altitudes. Deterministic (``rng``
+    unused).
+    """
+    if not isinstance(n_aircraft, (int, np.integer)) or n_aircraft < 2:
+        raise ValueError(f"n_aircraft must be an integer >= 2, got {n_aircraft!r}")
+    if units == "normalised":
+        radius, z0, dz, ws, steps = 0.6, 0.0, 0.1, Workspace("sphere", (0, 0, 0), 1.0), 8000
+    elif units == "si":
+        radius, z0, dz = 40 * NM, ATC_CRUISE_Z, 1500 * FT
+        ws, steps = Workspace("cylinder", (0, 0, 0), 60 * NM, ATC_Z_MIN, ATC_Z_MAX), 2000
+    else:
+        raise ValueError(f"units must be 'normalised' or 'si', got {units!r}")
+    theta = 2 * np.pi * np.arange(n_aircraft) / n_aircraft
+    z = z0 + dz * np.sin(3 * theta)
+    start = np.stack([radius * np.cos(theta), radius * np.sin(theta), z], axis=-1)
+    goal = np.stack([-start[:, 0], -start[:, 1], z], axis=-1)
+    name = "circle" if units == "normalised" else "circle_atc"
+    return build_scenario(name, start, goal, units, ws, overrides.pop("max_steps", steps), **overrides)

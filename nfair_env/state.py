@@ -1,0 +1,56 @@
+"""Struct-of-arrays traffic state."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class TrafficState:
+    """The traffic at one instant; one array per field, index = aircraft slot.
+
+    Attributes:
+        pos: (N, 3) positions x, y, z (length units).
+        heading: (N,) heading phi, rad, wrapped to [-pi, pi).
+        u: (N,) horizontal speed applied over the last step (length/time; negative = reverse).
+        w: (N,) vertical speed applied over the last step (length/time).
+        omega: (N,) turn rate applied over the last step (rad/time).
+        active: (N,) bool, aircraft still flying (not arrived, collided or out).
+        goal: (N, 3) destinations. goal_heading: (N,) desired final headings, rad.
+        time: simulated time since reset (time units).
+    """
+
+    pos: np.ndarray
+    heading: np.ndarray
+    u: np.ndarray
+    w: np.ndarray
+    omega: np.ndarray
+    active: np.ndarray
+    goal: np.ndarray
+    goal_heading: np.ndarray
+    time: float = 0.0
+
+    @property
+    def n(self) -> int:
+        return int(self.pos.shape[0])
+
+    @property
+    def vel(self) -> np.ndarray:
+        """(N, 3) current velocity [u cos(phi), u sin(phi), w] (length/time)."""
+        return np.stack([self.u * np.cos(self.heading), self.u * np.sin(self.heading), self.w], axis=-1)
+
+    def copy(self) -> "TrafficState":
+        return TrafficState(
+            pos=self.pos.copy(), heading=self.heading.copy(), u=self.u.copy(), w=self.w.copy(),
+            omega=self.omega.copy(), active=self.active.copy(), goal=self.goal.copy(),
+            goal_heading=self.goal_heading.copy(), time=self.time,
+        )
+
+    def read_only(self) -> "TrafficState":
+        """A copy whose arrays cannot be written (what ``env.traffic`` hands out)."""
+        c = self.copy()
+        for a in (c.pos, c.heading, c.u, c.w, c.omega, c.active, c.goal, c.goal_heading):
+            a.setflags(write=False)
+        return c

@@ -1,0 +1,1 @@
+"""Training and scoring: the SB3 adapter, residual policies, evaluation and the ``nfair`` CLI."""
