@@ -36,6 +36,9 @@ def step_dynamics(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Integrate model (1) exactly over ``dt`` for controls held constant.
 
+    The planar displacement of the arc is its chord: length ``u dt sinc(omega dt / 2)``
+    along the mid-step heading ``phi + omega dt / 2`` (exact; the straight line at omega = 0).
+
     Args:
         pos: (..., 3) positions. heading: (...,) rad. u, w: (...,) length/time.
         omega: (...,) rad/time. dt: time step.
@@ -43,21 +46,15 @@ def step_dynamics(
     Returns:
         (new_pos (..., 3), new_heading (...,) wrapped to [-pi, pi)).
     """
-    pos = np.asarray(pos, dtype=np.float64)
-    heading = np.asarray(heading, dtype=np.float64)
-    dphi = np.asarray(omega, dtype=np.float64) * dt
-    # chord factors: sin(dphi)/dphi and (1 - cos(dphi))/dphi, with series near 0
-    small = np.abs(dphi) < 1e-4
-    safe = np.where(small, 1.0, dphi)
-    s1 = np.where(small, 1.0 - dphi**2 / 6.0, np.sin(safe) / safe)
-    s2 = np.where(small, dphi / 2.0 - dphi**3 / 24.0, (1.0 - np.cos(safe)) / safe)
-    c, s = np.cos(heading), np.sin(heading)
-    dist = np.asarray(u, dtype=np.float64) * dt
-    dx = dist * (c * s1 - s * s2)
-    dy = dist * (s * s1 + c * s2)
-    dz = np.asarray(w, dtype=np.float64) * dt
-    new_pos = pos + np.stack([dx, dy, dz], axis=-1)
-    return new_pos, wrap_angle(heading + dphi)
+    half = np.multiply(omega, 0.5 * dt, dtype=np.float64)
+    sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+    chord = np.multiply(u, dt) * sinc
+    mid = heading + half
+    new_pos = np.array(pos, dtype=np.float64, copy=True)
+    new_pos[..., 0] += chord * np.cos(mid)
+    new_pos[..., 1] += chord * np.sin(mid)
+    new_pos[..., 2] += np.multiply(w, dt)
+    return new_pos, wrap_angle(mid + half)
 
 
 def clip_controls(
@@ -75,7 +72,7 @@ def clip_controls(
     u = np.clip(u, limits.u_min, limits.u_max)
     omega = np.clip(omega, -limits.omega_max, limits.omega_max)
     au = np.abs(u)
-    w = np.clip(w, np.tan(limits.descent_limit) * au, np.tan(limits.climb_limit) * au)
+    w = np.clip(w, limits.tan_descent * au, limits.tan_climb * au)
     return u, w, omega
 
 
@@ -85,12 +82,11 @@ def actions_to_controls(actions: np.ndarray, limits: AircraftLimits) -> tuple[np
     Values outside [-1, 1] are clipped first. See the module docstring for the map.
     """
     a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-    a0, a1, a2 = a[:, 0], a[:, 1], a[:, 2]
-    ud = limits.u_desired
-    u = np.where(a0 >= 0, ud + a0 * (limits.u_max - ud), ud + a0 * (ud - limits.u_min))
-    alpha = np.where(a1 >= 0, a1 * limits.climb_limit, -a1 * limits.descent_limit)
+    a0, a1 = a[:, 0], a[:, 1]
+    u = limits.u_desired + a0 * np.where(a0 >= 0, limits.u_max - limits.u_desired, limits.u_desired - limits.u_min)
+    alpha = a1 * np.where(a1 >= 0, limits.climb_limit, -limits.descent_limit)
     w = np.tan(alpha) * np.abs(u)
-    omega = a2 * limits.omega_max
+    omega = a[:, 2] * limits.omega_max
     return u, w, omega
 
 
@@ -122,6 +118,6 @@ def limit_violations(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits: Ai
     au = np.abs(u)
     bad = (u < limits.u_min - tol_u) | (u > limits.u_max + tol_u)
     bad |= np.abs(omega) > limits.omega_max * (1 + rtol)
-    bad |= w > np.tan(limits.climb_limit) * au + tol_u
-    bad |= w < np.tan(limits.descent_limit) * au - tol_u
+    bad |= w > limits.tan_climb * au + tol_u
+    bad |= w < limits.tan_descent * au - tol_u
     return bad

@@ -255,30 +255,36 @@ class NfairParallelEnv(ParallelEnv):
         st, sc, cfg = self._state, self.scenario, self.config
         lim = sc.limits
         was_active = st.active.copy()
+        all_active = bool(was_active.all())
         u, w, om = actions_to_controls(actions, lim)
-        u = np.where(was_active, u, 0.0)
-        w = np.where(was_active, w, 0.0)
-        om = np.where(was_active, om, 0.0)
+        if not all_active:
+            u, w, om = u * was_active, w * was_active, om * was_active
         st.u, st.w, st.omega = u, w, om
         rw, mt = self._rewards, self._metrics
         rw.clear()
         dt = sc.dt
         outcome = np.zeros(self.n_slots, dtype=np.int8)  # 1 arrived, 2 collision, 3 left
         speed3 = np.hypot(u, w) * dt
-        effort = (np.abs(om) / self._effort_norm[0] + np.abs(np.arctan2(w, np.abs(u))) / self._effort_norm[1]
-                  + np.abs(u - lim.u_desired) / self._effort_norm[2]) / 3.0
+        en = self._effort_norm
+        effort = (np.abs(om) / en[0] + np.abs(np.arctan2(w, np.abs(u))) / en[1] + np.abs(u - lim.u_desired) / en[2]) / 3.0
         viol = int(np.count_nonzero(limit_violations(u, w, om, lim) & was_active))
+        inv_step = 1.0 / (lim.u_desired * dt)
         for _ in range(cfg.substeps):
             fly = st.active
-            if not fly.any():
-                break
-            ffly = fly.astype(float)
-            new_pos, new_head = step_dynamics(st.pos, st.heading, u, w, om, dt)
-            st.pos = np.where(fly[:, None], new_pos, st.pos)
-            st.heading = np.where(fly, new_head, st.heading)
+            if all_active:
+                ffly = 1.0
+                st.pos, st.heading = step_dynamics(st.pos, st.heading, u, w, om, dt)
+            else:
+                if not fly.any():
+                    break
+                ffly = fly.astype(float)
+                new_pos, new_head = step_dynamics(st.pos, st.heading, u, w, om, dt)
+                st.pos = np.where(fly[:, None], new_pos, st.pos)
+                st.heading = np.where(fly, new_head, st.heading)
             st.time += dt
-            d_now = np.linalg.norm(st.goal - st.pos, axis=1)
-            rw.add("progress", (self._dist - d_now) / (lim.u_desired * dt) * ffly)
+            g = st.goal - st.pos
+            d_now = np.sqrt(np.einsum("ij,ij->i", g, g))
+            rw.add("progress", (self._dist - d_now) * inv_step * ffly)
             self._dist = d_now
             rw.add("time", ffly)
             rw.add("control_effort", effort * ffly)
@@ -312,7 +318,9 @@ class NfairParallelEnv(ParallelEnv):
                 mt.collided |= collided
                 mt.left |= left
                 mt.arrival_time[arrived] = st.time
+                mt.arrival_pos[arrived] = st.pos[arrived]
                 st.active = fly & ~ended
+                all_active = False
             if self._record:
                 self._record_row()
         self._steps += 1
@@ -413,6 +421,7 @@ class NfairParallelEnv(ParallelEnv):
             st.u[i], st.w[i], st.omega[i] = sc.limits.u_desired[i], 0.0, 0.0
             st.active[i] = True
             self._dist[i] = np.linalg.norm(goal - start)
+            self._metrics.start[i] = start
             placed[n_done] = True
         self.agents = [self.possible_agents[i] for i in np.flatnonzero(st.active)]
         return placed

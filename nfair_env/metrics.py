@@ -37,7 +37,10 @@ class EpisodeMetrics:
         collisions: collision events (3D distance < r_i + r_j).
     Outcomes (per aircraft lists, index = slot; None where undefined):
         arrival_rate: fraction of aircraft that arrived. arrived / collided / left_workspace.
-        path_efficiency: straight 3D start-goal distance / flown 3D length, arrived aircraft.
+        path_efficiency: straight 3D distance from the start to the point of arrival / flown
+            3D length, for arrived aircraft (1 for a straight flight; the point of arrival lies
+            within ``arrival_radius`` of the goal, so this is the start-goal ratio without the
+            bias an arrival sphere would add).
         time_to_goal: arrival time (time units) of arrived aircraft.
         level_flight_fraction: fraction of each aircraft's flown time with w = 0.
         limit_violations: substeps in which applied controls broke a limit (must be 0).
@@ -82,7 +85,8 @@ class MetricsAccumulator:
     def __init__(self, start_pos: np.ndarray, goal_pos: np.ndarray, u_desired: np.ndarray) -> None:
         n = start_pos.shape[0]
         self.n = n
-        self.straight = np.linalg.norm(goal_pos - start_pos, axis=1)
+        self.start = np.array(start_pos, dtype=float)
+        self.arrival_pos = np.full_like(self.start, np.nan)
         self.u_desired = u_desired
         self.path_length = np.zeros(n)
         self.time_flown = np.zeros(n)
@@ -109,13 +113,11 @@ class MetricsAccumulator:
             moved: (N,) 3D distance flown this substep. flying: (N,) bool.
             u, w, omega: (N,) applied controls. dt: substep. level_tol: |w| below this is level.
         """
-        f = flying.astype(float)
-        self.path_length += moved * f
-        self.time_flown += dt * f
-        self.level_time += dt * f * (np.abs(w) <= level_tol)
-        self.effort[:, 0] += np.abs(omega) * dt * f
-        self.effort[:, 1] += np.abs(w) * dt * f
-        self.effort[:, 2] += np.abs(u - self.u_desired) * dt * f
+        f = flying * dt
+        self.path_length += moved * flying
+        self.time_flown += f
+        self.level_time += f * (np.abs(w) <= level_tol)
+        self.effort += np.abs(np.stack([omega, w, u - self.u_desired], axis=-1)) * f[:, None]
 
     def add_separation(self, i: np.ndarray, j: np.ndarray, s: np.ndarray, dt: float) -> None:
         """Pairs (i < j) of flying aircraft with normalised separation s < SEPARATION_CAP."""
@@ -131,7 +133,8 @@ class MetricsAccumulator:
 
     def finish(self) -> EpisodeMetrics:
         """The episode's :class:`EpisodeMetrics`."""
-        eff = np.where(self.arrived, self.straight / np.maximum(self.path_length, 1e-300), np.nan)
+        straight = np.linalg.norm(self.arrival_pos - self.start, axis=1)
+        eff = np.where(self.arrived, straight / np.maximum(self.path_length, 1e-300), np.nan)
         ttg = np.where(self.arrived, self.arrival_time, np.nan)
         lvl = np.where(self.time_flown > 0, self.level_time / np.maximum(self.time_flown, 1e-300), np.nan)
         return EpisodeMetrics(

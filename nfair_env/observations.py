@@ -112,12 +112,13 @@ def build_observations(
     """
     n = pos.shape[0]
     c, s = np.cos(heading), np.sin(heading)
-    out = np.zeros((n, observation_size(k)), dtype=np.float64)
+    out = np.zeros((n, OWN_DIM + k * NEIGHBOUR_DIM), dtype=np.float64)
     g = goal - pos
-    out[:, 0] = (c * g[:, 0] + s * g[:, 1]) / goal_scale
-    out[:, 1] = (-s * g[:, 0] + c * g[:, 1]) / goal_scale
-    out[:, 2] = g[:, 2] * v_scale / goal_scale
-    out[:, 3] = np.sqrt(out[:, 0] ** 2 + out[:, 1] ** 2 + out[:, 2] ** 2)
+    inv = 1.0 / goal_scale
+    out[:, 0] = (c * g[:, 0] + s * g[:, 1]) * inv
+    out[:, 1] = (c * g[:, 1] - s * g[:, 0]) * inv
+    out[:, 2] = g[:, 2] * (v_scale * inv)
+    out[:, 3] = np.sqrt(np.einsum("ij,ij->i", out[:, :3], out[:, :3]))
     dh = goal_heading - heading
     out[:, 4] = np.sin(dh)
     out[:, 5] = np.cos(dh)
@@ -125,26 +126,58 @@ def build_observations(
     out[:, 7] = w / u_desired
     out[:, 8:13] = static_own
     if k > 0 and n > 1:
-        scaled = pos * np.array([1.0, 1.0, v_scale])
-        idx, _ = nearest_neighbours(scaled, active, k, sensing_radius)
-        present = idx >= 0
-        j = np.where(present, idx, 0)
-        rp = pos[j] - pos[:, None, :]  # (N, K, 3)
-        rv = vel[j] - vel[:, None, :]
-        cc, ss = c[:, None], s[:, None]
-        nb = np.zeros((n, k, NEIGHBOUR_DIM))
-        nb[..., 0] = (cc * rp[..., 0] + ss * rp[..., 1]) / sensing_radius
-        nb[..., 1] = (-ss * rp[..., 0] + cc * rp[..., 1]) / sensing_radius
-        nb[..., 2] = rp[..., 2] * v_scale / sensing_radius
-        ud = u_desired[:, None]
-        nb[..., 3] = (cc * rv[..., 0] + ss * rv[..., 1]) / ud
-        nb[..., 4] = (-ss * rv[..., 0] + cc * rv[..., 1]) / ud
-        nb[..., 5] = rv[..., 2] / ud
-        sh = np.maximum(sep_h[:, None], sep_h[j])
-        sv = np.maximum(sep_v[:, None], sep_v[j])
-        nb[..., 6] = np.maximum(np.hypot(rp[..., 0], rp[..., 1]) / sh, np.abs(rp[..., 2]) / sv)
-        nb[..., 7] = 1.0
-        nb[~present] = 0.0
-        out[:, OWN_DIM:] = nb.reshape(n, k * NEIGHBOUR_DIM)
+        if n <= 64:
+            _dense_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
+        else:
+            _sparse_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
     np.clip(out, -clip, clip, out=out)
     return out.astype(np.float32)
+
+
+def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, radius) -> np.ndarray:
+    """(..., 8) neighbour features from relative positions/velocities (..., 3) and own c, s, ud."""
+    f = np.empty(rp.shape[:-1] + (NEIGHBOUR_DIM,))
+    inv = 1.0 / radius
+    f[..., 0] = (c * rp[..., 0] + s * rp[..., 1]) * inv
+    f[..., 1] = (c * rp[..., 1] - s * rp[..., 0]) * inv
+    f[..., 2] = rp[..., 2] * (v_scale * inv)
+    f[..., 3] = (c * rv[..., 0] + s * rv[..., 1]) / ud
+    f[..., 4] = (c * rv[..., 1] - s * rv[..., 0]) / ud
+    f[..., 5] = rv[..., 2] / ud
+    f[..., 6] = np.maximum(np.hypot(rp[..., 0], rp[..., 1]) / sh, np.abs(rp[..., 2]) / sv)
+    f[..., 7] = 1.0
+    return f
+
+
+def _dense_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k) -> None:
+    n = pos.shape[0]
+    rp = pos[None, :, :] - pos[:, None, :]  # (N, N, 3): row i, column j -> q_j - q_i
+    d2 = rp[..., 0] ** 2 + rp[..., 1] ** 2 + (rp[..., 2] * v_scale) ** 2
+    ok = active[None, :] & active[:, None] & (d2 <= radius * radius)
+    ok[np.diag_indices(n)] = False
+    d2 = np.where(ok, d2, np.inf)
+    kk = min(k, n - 1)
+    order = np.argsort(d2, axis=1)[:, :kk]
+    present = np.take_along_axis(ok, order, axis=1)
+    rows = np.arange(n)[:, None]
+    rpk = rp[rows, order]
+    rvk = vel[order] - vel[:, None, :]
+    f = _pair_features(
+        rpk, rvk, c[:, None], s[:, None], ud[:, None],
+        np.maximum(sep_h[:, None], sep_h[order]), np.maximum(sep_v[:, None], sep_v[order]), v_scale, radius,
+    )
+    f *= present[..., None]
+    out[:, OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM] = f.reshape(n, kk * NEIGHBOUR_DIM)
+
+
+def _sparse_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k) -> None:
+    n = pos.shape[0]
+    idx, _ = nearest_neighbours(pos * np.array([1.0, 1.0, v_scale]), active, k, radius)
+    present = idx >= 0
+    j = np.where(present, idx, 0)
+    f = _pair_features(
+        pos[j] - pos[:, None, :], vel[j] - vel[:, None, :], c[:, None], s[:, None], ud[:, None],
+        np.maximum(sep_h[:, None], sep_h[j]), np.maximum(sep_v[:, None], sep_v[j]), v_scale, radius,
+    )
+    f *= present[..., None]
+    out[:, OWN_DIM:] = f.reshape(n, k * NEIGHBOUR_DIM)

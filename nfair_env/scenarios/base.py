@@ -8,6 +8,7 @@ impossible input with a ``ValueError`` that names the field.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, fields
 from typing import Any
@@ -141,6 +142,16 @@ class AircraftLimits:
     @property
     def n(self) -> int:
         return int(self.u_min.shape[0])
+
+    @functools.cached_property
+    def tan_climb(self) -> np.ndarray:
+        """(N,) tan(alpha_C)."""
+        return np.tan(self.climb_limit)
+
+    @functools.cached_property
+    def tan_descent(self) -> np.ndarray:
+        """(N,) tan(alpha_D) (negative)."""
+        return np.tan(self.descent_limit)
 
     @property
     def reverse_allowed(self) -> np.ndarray:
