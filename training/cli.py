@@ -1,0 +1,142 @@
+"""The ``nfair`` command line.
+
+    nfair evaluate --policy nf|nf-forward|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
+                   --episodes E --seed S --out DIR
+    nfair reproduce paper --out DIR
+    nfair train --algo ppo|sac [--residual] --scenario NAME --timesteps T --seed S --out DIR [--resume]
+    nfair scoreboard RESULTS.json ... --out DIR [--baseline nf]
+    nfair scenarios
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+
+def _scenario_options(args: argparse.Namespace) -> dict:
+    opts = {}
+    if getattr(args, "n_aircraft", None) is not None:
+        opts["n_aircraft"] = args.n_aircraft
+    if getattr(args, "scenario_options", None):
+        try:
+            extra = json.loads(args.scenario_options)
+        except json.JSONDecodeError as exc:
+            raise SystemExit(f"--scenario-options must be a JSON object: {exc}")
+        if not isinstance(extra, dict):
+            raise SystemExit("--scenario-options must be a JSON object")
+        opts.update(extra)
+    return opts
+
+
+def cmd_evaluate(args: argparse.Namespace) -> int:
+    from .evaluate import evaluate, format_table
+
+    env_kwargs = {"substeps": args.substeps} if args.substeps else {}
+    res = evaluate(args.policy, args.scenario, args.episodes, args.seed, args.out, _scenario_options(args), env_kwargs)
+    print(format_table([res]))
+    extra = {k: v for k, v in res["summary"].items() if k.startswith("policy.")}
+    if extra:
+        print("\npolicy diagnostics (mean ± 95% CI per episode):")
+        for k, v in extra.items():
+            ci = f" ± {v['ci']:.3g}" if v.get("ci") is not None else ""
+            print(f"  {k[7:]:<28} {v['mean']:.4g}{ci}")
+    if args.out:
+        print(f"\nwrote {Path(args.out) / 'results.json'}")
+    return 0
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    if args.what != "paper":
+        raise SystemExit(f"unknown reproduction {args.what!r}; available: paper")
+    from baselines.reproduce import reproduce_paper
+
+    claims = reproduce_paper(args.out, max_steps=args.max_steps)
+    from baselines.reproduce import format_claims
+
+    print(format_claims(claims))
+    print(f"\nwrote {Path(args.out) / 'claims.json'} and figures in {args.out}")
+    return 0
+
+
+def cmd_train(args: argparse.Namespace) -> int:
+    from .train import run_train
+
+    run_train(args)
+    return 0
+
+
+def cmd_scoreboard(args: argparse.Namespace) -> int:
+    from .scoreboard import scoreboard
+
+    md = scoreboard(args.results, args.out, baseline=args.baseline)
+    print(md)
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    import nfair_env
+
+    for name in nfair_env.list_scenarios():
+        print(name)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
+    e.add_argument("--policy", required=True, help="nf | nf-forward | direct | path to a saved model.zip")
+    e.add_argument("--scenario", default="paper5", help="registered scenario name or a scenario .json file")
+    e.add_argument("--n-aircraft", type=int, default=None, help="for circle/random families")
+    e.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"density": 20}\'')
+    e.add_argument("--substeps", type=int, default=None, help="integration substeps per env step")
+    e.add_argument("--episodes", type=int, default=10)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--out", default=None, help="directory for results.json")
+    e.set_defaults(func=cmd_evaluate)
+
+    r = sub.add_parser("reproduce", help="reproduce the seed paper's section VI (figures + claims table)")
+    r.add_argument("what", choices=["paper"])
+    r.add_argument("--out", required=True)
+    r.add_argument("--max-steps", type=int, default=10000)
+    r.set_defaults(func=cmd_reproduce)
+
+    t = sub.add_parser("train", help="train a PPO/SAC policy (optionally residual on NF)")
+    try:
+        from .train import add_train_arguments
+
+        add_train_arguments(t)
+    except ImportError as exc:  # training extras not installed
+        t.add_argument("rest", nargs=argparse.REMAINDER)
+        t.set_defaults(_import_error=str(exc))
+    t.set_defaults(func=cmd_train)
+
+    s = sub.add_parser("scoreboard", help="compare results.json files against a baseline (markdown + plot)")
+    s.add_argument("results", nargs="+", help="results.json files (from nfair evaluate)")
+    s.add_argument("--out", required=True)
+    s.add_argument("--baseline", default="nf", help="policy name of the reference row")
+    s.set_defaults(func=cmd_scoreboard)
+
+    sc = sub.add_parser("scenarios", help="list registered scenarios")
+    sc.set_defaults(func=cmd_scenarios)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_import_error", None):
+        raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 'nfair-env[train]' ({args._import_error})")
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as exc:
+        print(f"nfair {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,163 @@
+"""Seeded evaluation of a policy with the env's own scoring, and summaries with confidence intervals.
+
+Every number comes from :meth:`nfair_env.env.NfairParallelEnv.episode_metrics`, computed by
+the env from the trajectories, never by the policy. Policies: "nf" (the paper's law,
+faithful), "nf-forward" (NF_SPEC §9.1's forward-flight variant), "direct" (direct to goal,
+no avoidance), or a path to a saved model (``DIR/model.zip``, see :mod:`training.models`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any, Iterable
+
+import numpy as np
+
+from .io_utils import write_json_atomic
+
+#: Scalar metrics shown in tables and scoreboards, with a short label and whether higher is better.
+TABLE_METRICS: list[tuple[str, str]] = [
+    ("min_separation", "min sep"),
+    ("los_count", "LoS"),
+    ("los_seconds", "LoS time"),
+    ("collisions", "collisions"),
+    ("arrival_rate", "arrival"),
+    ("mean_path_efficiency", "path eff"),
+    ("mean_time_to_goal", "time to goal"),
+    ("mean_control_effort_omega", "effort |omega|"),
+    ("limit_violations", "limit viol"),
+]
+
+
+def make_policy(spec: str):
+    """A policy from a name ("nf", "nf-forward", "direct") or a saved-model path."""
+    if spec == "nf":
+        from baselines.nf_controller import NFPolicy
+
+        return NFPolicy()
+    if spec == "nf-forward":
+        from baselines.nf_controller import NFOptions, NFPolicy
+
+        return NFPolicy(options=NFOptions(law="forward"))
+    if spec == "direct":
+        from baselines.direct import DirectPolicy
+
+        return DirectPolicy()
+    p = Path(spec)
+    if p.suffix == ".zip" or p.is_dir():
+        if not (p.exists() or p.with_suffix(".zip").exists()):
+            raise ValueError(f"--policy: saved model {spec!r} does not exist")
+        from .models import load_policy
+
+        return load_policy(p)
+    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'direct' or a path to a saved model .zip, got {spec!r}")
+
+
+def run_episode(env, policy, seed: int) -> dict[str, Any]:
+    """Run one seeded episode to its end (the env truncates, so this terminates).
+
+    Returns:
+        {"seed", "metrics" (EpisodeMetrics dict), "policy_stats" (dict, if the policy has
+        ``episode_stats()``), "wall_s"}.
+    """
+    t0 = time.perf_counter()
+    env.reset(seed=seed)
+    policy.reset(env)
+    while env.agents:
+        env.step(policy.act(env))
+    out: dict[str, Any] = {"seed": int(seed), "metrics": env.episode_metrics().to_dict()}
+    stats = getattr(policy, "episode_stats", None)
+    if callable(stats):
+        out["policy_stats"] = stats()
+    out["wall_s"] = time.perf_counter() - t0
+    m = out["metrics"]
+    m["mean_control_effort_omega"] = float(np.mean(m["control_effort_omega"]))
+    return out
+
+
+def mean_ci(values: Iterable[float | None], confidence: float = 0.95) -> dict[str, float | int | None]:
+    """Mean and Student-t confidence half-width of the finite values (None if there are none)."""
+    x = np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return {"mean": None, "ci": None, "n": 0}
+    if x.size == 1:
+        return {"mean": float(x[0]), "ci": None, "n": 1}
+    from scipy import stats
+
+    half = float(stats.t.ppf(0.5 + confidence / 2, x.size - 1) * x.std(ddof=1) / math.sqrt(x.size))
+    return {"mean": float(x.mean()), "ci": half, "n": int(x.size)}
+
+
+def summarise(episodes: list[dict[str, Any]]) -> dict[str, dict]:
+    """Mean and 95% CI over episodes of every scalar metric (and of summed policy stats)."""
+    keys = [k for k, v in episodes[0]["metrics"].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+    keys += [k for k, v in episodes[0]["metrics"].items() if v is None and k not in keys]
+    out = {k: mean_ci(e["metrics"].get(k) for e in episodes) for k in keys}
+    stats0 = episodes[0].get("policy_stats")
+    if stats0:
+        for k, v in stats0.items():
+            if isinstance(v, (int, float)) and not isinstance(v, bool):
+                out[f"policy.{k}"] = mean_ci(e["policy_stats"][k] for e in episodes)
+    return out
+
+
+def evaluate(
+    policy_spec: str,
+    scenario: str,
+    episodes: int,
+    seed: int,
+    out_dir: str | Path | None = None,
+    scenario_options: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run ``episodes`` seeded episodes (seeds seed, seed+1, ...) and summarise them.
+
+    Writes ``out_dir/results.json`` atomically (per-episode metrics, summary) if given.
+    """
+    import nfair_env
+
+    if not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    policy = make_policy(policy_spec)
+    env = nfair_env.parallel_env(scenario=scenario, **(env_kwargs or {}), **(scenario_options or {}))
+    seeds = range(seed, seed + episodes)
+    if progress:
+        from tqdm.auto import tqdm
+
+        seeds = tqdm(seeds, desc=f"{policy_spec} on {scenario}", unit="ep")
+    eps = [run_episode(env, policy, s) for s in seeds]
+    result = {
+        "policy": policy_spec,
+        "scenario": scenario,
+        "scenario_options": scenario_options or {},
+        "env_kwargs": env_kwargs or {},
+        "seeds": [seed, seed + episodes - 1],
+        "summary": summarise(eps),
+        "episodes": eps,
+    }
+    if out_dir is not None:
+        write_json_atomic(Path(out_dir) / "results.json", result)
+    return result
+
+
+def format_table(results: list[dict[str, Any]], metrics: list[tuple[str, str]] = TABLE_METRICS) -> str:
+    """A markdown table: one row per result, mean +/- 95% CI per metric."""
+    head = "| policy | scenario | episodes | " + " | ".join(lbl for _, lbl in metrics) + " |"
+    sep = "|" + "---|" * (3 + len(metrics))
+    rows = [head, sep]
+    for r in results:
+        cells = []
+        for key, _ in metrics:
+            s = r["summary"].get(key, {"mean": None})
+            if s["mean"] is None:
+                cells.append("n/a")
+            elif s.get("ci") is None:
+                cells.append(f"{s['mean']:.3g}")
+            else:
+                cells.append(f"{s['mean']:.3g} ± {s['ci']:.2g}")
+        n = r["seeds"][1] - r["seeds"][0] + 1
+        rows.append(f"| {r['policy']} | {r['scenario']} | {n} | " + " | ".join(cells) + " |")
+    return "\n".join(rows)
