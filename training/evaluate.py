@@ -68,9 +68,11 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     while env.agents:
         env.step(policy.act(env))
     out: dict[str, Any] = {"seed": int(seed), "metrics": env.episode_metrics().to_dict()}
-    stats = getattr(policy, "episode_stats", None)
-    if callable(stats):
-        out["policy_stats"] = stats()
+    stats = getattr(policy, "stats", None)
+    if stats is not None and hasattr(stats, "as_dict"):
+        d = stats.as_dict()
+        d.update({f"{k}_rate": v for k, v in stats.rates().items()} if hasattr(stats, "rates") else {})
+        out["policy_stats"] = d
     out["wall_s"] = time.perf_counter() - t0
     m = out["metrics"]
     m["mean_control_effort_omega"] = float(np.mean(m["control_effort_omega"]))
