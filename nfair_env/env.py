@@ -431,6 +431,12 @@ class NfairParallelEnv(ParallelEnv):
         self._require_reset()
         return self._observe()
 
+    @property
+    def max_steps(self) -> int:
+        """Env steps before truncation (set at reset from the config or the scenario)."""
+        self._require_reset()
+        return self._max_steps
+
     def set_max_steps(self, max_steps: int) -> None:
         """Override the truncation horizon (env steps) of the current and later episodes."""
         if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:

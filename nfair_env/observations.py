@@ -118,7 +118,7 @@ def build_observations(
     out[:, 0] = (c * g[:, 0] + s * g[:, 1]) * inv
     out[:, 1] = (c * g[:, 1] - s * g[:, 0]) * inv
     out[:, 2] = g[:, 2] * (v_scale * inv)
-    out[:, 3] = np.sqrt(np.einsum("ij,ij->i", out[:, :3], out[:, :3]))
+    out[:, 3] = np.sqrt(out[:, 0] ** 2 + out[:, 1] ** 2 + out[:, 2] ** 2)
     dh = goal_heading - heading
     out[:, 4] = np.sin(dh)
     out[:, 5] = np.cos(dh)
@@ -130,7 +130,8 @@ def build_observations(
             _dense_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
         else:
             _sparse_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
-    np.clip(out, -clip, clip, out=out)
+    np.minimum(out, clip, out=out)
+    np.maximum(out, -clip, out=out)
     return out.astype(np.float32)
 
 
@@ -154,12 +155,12 @@ def _dense_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, ra
     rp = pos[None, :, :] - pos[:, None, :]  # (N, N, 3): row i, column j -> q_j - q_i
     d2 = rp[..., 0] ** 2 + rp[..., 1] ** 2 + (rp[..., 2] * v_scale) ** 2
     ok = active[None, :] & active[:, None] & (d2 <= radius * radius)
-    ok[np.diag_indices(n)] = False
+    ok.flat[:: n + 1] = False
     d2 = np.where(ok, d2, np.inf)
     kk = min(k, n - 1)
     order = np.argsort(d2, axis=1)[:, :kk]
-    present = np.take_along_axis(ok, order, axis=1)
     rows = np.arange(n)[:, None]
+    present = ok[rows, order]
     rpk = rp[rows, order]
     rvk = vel[order] - vel[:, None, :]
     f = _pair_features(

@@ -34,8 +34,16 @@ def _scenario_options(args: argparse.Namespace) -> dict:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from .evaluate import evaluate, format_table
 
+    from .evaluate import evaluate_suite
+
     env_kwargs = {"substeps": args.substeps} if args.substeps else {}
-    res = evaluate(args.policy, args.scenario, args.episodes, args.seed, args.out, _scenario_options(args), env_kwargs)
+    if args.suite:
+        if args.scenario or args.n_aircraft or args.scenario_options:
+            raise ValueError("give either --suite or --scenario (with its options), not both")
+        res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes)
+    else:
+        res = evaluate(args.policy, args.scenario or "paper5", args.episodes, args.seed, args.out,
+                       _scenario_options(args), env_kwargs)
     print(format_table([res]))
     extra = {k: v for k, v in res["summary"].items() if k.startswith("policy.")}
     if extra:
@@ -64,8 +72,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 def cmd_train(args: argparse.Namespace) -> int:
     from .train import run_train
 
-    run_train(args)
-    return 0
+    return int(run_train(args) or 0)
 
 
 def cmd_scoreboard(args: argparse.Namespace) -> int:
@@ -90,7 +97,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
     e.add_argument("--policy", required=True, help="nf | nf-forward | direct | path to a saved model.zip")
-    e.add_argument("--scenario", default="paper5", help="registered scenario name or a scenario .json file")
+    e.add_argument("--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)")
+    e.add_argument("--suite", default=None, help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)")
+    e.add_argument("--max-episodes", type=int, default=None, help="with --suite: at most this many seeds per entry")
     e.add_argument("--n-aircraft", type=int, default=None, help="for circle/random families")
     e.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"density": 20}\'')
     e.add_argument("--substeps", type=int, default=None, help="integration substeps per env step")

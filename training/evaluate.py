@@ -145,6 +145,46 @@ def evaluate(
     return result
 
 
+def evaluate_suite(
+    policy_spec: str, suite: str, out_dir: str | Path | None = None, progress: bool = True,
+    env_kwargs: dict[str, Any] | None = None, max_episodes: int | None = None,
+) -> dict[str, Any]:
+    """Evaluate on a named suite (:mod:`training.suites`): its scenarios and fixed seeds.
+
+    Writes ``out_dir/results.json`` (scenario = the suite name; each episode records its
+    scenario) if given. ``max_episodes`` truncates each entry's seed list (for quick looks).
+    """
+    import nfair_env
+
+    from .suites import get_suite
+
+    entries = get_suite(suite)
+    policy = make_policy(policy_spec)
+    eps: list[dict[str, Any]] = []
+    jobs = [(e, s) for e in entries for s in e.seeds[: max_episodes or None]]
+    it = jobs
+    if progress:
+        from tqdm.auto import tqdm
+
+        it = tqdm(jobs, desc=f"{policy_spec} on {suite}", unit="ep")
+    envs: dict[int, Any] = {}
+    for entry, seed in it:
+        key = id(entry)
+        if key not in envs:
+            envs[key] = nfair_env.parallel_env(scenario=entry.scenario, **{**entry.env_kwargs, **(env_kwargs or {})},
+                                               **entry.scenario_options)
+        ep = run_episode(envs[key], policy, seed)
+        ep["scenario"] = entry.scenario
+        eps.append(ep)
+    result = {
+        "policy": policy_spec, "scenario": suite, "suite": [e.__dict__ | {"seeds": list(e.seeds)} for e in entries],
+        "env_kwargs": env_kwargs or {}, "seeds": [0, len(eps) - 1], "summary": summarise(eps), "episodes": eps,
+    }
+    if out_dir is not None:
+        write_json_atomic(Path(out_dir) / "results.json", result)
+    return result
+
+
 def format_table(results: list[dict[str, Any]], metrics: list[tuple[str, str]] = TABLE_METRICS) -> str:
     """A markdown table: one row per result, mean +/- 95% CI per metric."""
     head = "| policy | scenario | episodes | " + " | ".join(lbl for _, lbl in metrics) + " |"

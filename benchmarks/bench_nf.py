@@ -1,0 +1,138 @@
+"""Time the NF controller per call (all aircraft, including the phi_nh-dot stencil).
+
+Random traffic in the normalised frame with a handful of neighbours each (about 4-5 within
+d_s), N = 5, 100, 1000. Prints a table: mean neighbours per aircraft, the potential alone,
+the control law core :func:`baselines.nf_controller.nf_controls`, and the full policy step
+:meth:`baselines.nf_controller.NFPolicy.controls` (frame conversion, limits), in ms per call,
+against the targets (0.3 ms at N = 5, 20 ms at N = 1000, for the core).
+
+Usage: ``python benchmarks/bench_nf.py [--quick] [--seed S] [--sizes 5 100 1000]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+from baselines.navigation_function import NFParams, neighbour_pairs, potential  # noqa: E402
+from baselines.nf_controller import NFOptions, NFPolicy, nf_controls  # noqa: E402
+from nfair_env.scenarios.base import AircraftLimits, Scenario, Workspace  # noqa: E402
+from nfair_env.state import TrafficState  # noqa: E402
+
+TARGETS_MS = {5: 0.3, 1000: 20.0}
+
+
+def random_traffic(n: int, rng: np.random.Generator, neighbours: float = 4.5) -> dict:
+    """Random positions in a ball with about ``neighbours`` aircraft within d_s of each.
+
+    Returns a dict with pos, goals, heading, goal_heading (frame units), d_s and radius.
+    """
+    k = min(neighbours, 0.85 * (n - 1))
+
+    def expected(rad: float, d: float) -> float:
+        # (n - 1) P(|X - Y| < d) for X, Y uniform in a ball of radius rad
+        x = min(d / rad, 2.0)
+        return (n - 1) * (x**3 - 9.0 / 16.0 * x**4 + x**6 / 32.0)
+
+    ds = 0.3
+    lo, hi = ds / 2.0, 50.0
+    for _ in range(60):  # bisection for the cluster radius
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if expected(mid, ds) > k else (lo, mid)
+    rc = hi
+    if rc > 0.9:
+        rc = 0.9
+        lo, hi = 1e-3, 1.8
+        for _ in range(60):  # bisection for d_s at the largest cluster
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if expected(rc, mid) > k else (mid, hi)
+        ds = hi
+    r = min(0.025, ds / 6.0)
+
+    def ball(m: int, rad: float) -> np.ndarray:
+        v = rng.normal(size=(m, 3))
+        v /= np.linalg.norm(v, axis=1, keepdims=True)
+        return v * (rad * rng.uniform(size=(m, 1)) ** (1.0 / 3.0))
+
+    pos = ball(n, rc)
+    for _ in range(50):  # bounded: resample aircraft that touch another
+        pr = neighbour_pairs(pos, 2.2 * r)
+        if pr.shape[0] == 0:
+            break
+        bad = np.unique(pr[:, 0])
+        pos[bad] = ball(bad.size, rc)
+    return dict(
+        pos=pos, goals=ball(n, 0.8), heading=rng.uniform(-math.pi, math.pi, n),
+        goal_heading=rng.uniform(-math.pi, math.pi, n), ds=ds, radius=r,
+    )
+
+
+def _time(fn, reps: int) -> float:
+    fn()
+    best = math.inf
+    for _ in range(3):
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / reps)
+    return best * 1e3
+
+
+def bench(n: int, rng: np.random.Generator, quick: bool) -> dict:
+    tr = random_traffic(n, rng)
+    params = NFParams(sensing_radius=tr["ds"])
+    opt = NFOptions()
+    ud = 5e-4
+    vel = np.stack([ud * np.cos(tr["heading"]), ud * np.sin(tr["heading"]), np.zeros(n)], axis=1)
+    reps = max(3, int((20 if quick else 200) * min(1.0, 100.0 / n) ** 0.5 * (10 if n <= 10 else 1)))
+    nb = neighbour_pairs(tr["pos"], tr["ds"]).shape[0] / n
+    t_pot = _time(lambda: potential(tr["pos"], tr["goals"], tr["goal_heading"], tr["radius"], params), reps)
+    t_core = _time(
+        lambda: nf_controls(tr["pos"], tr["heading"], vel, tr["goals"], tr["goal_heading"], tr["radius"], ud,
+                            math.radians(15), math.radians(-20), params, opt),
+        reps,
+    )
+    # the policy step on an equivalent scenario (identity frame)
+    lim = AircraftLimits.broadcast(n, u_min=-4 * ud, u_max=4 * ud, u_desired=ud, omega_max=0.05,
+                                   climb_limit=math.radians(15), descent_limit=math.radians(-20), radius=tr["radius"])
+    sc = Scenario(
+        name="bench", start_pos=tr["pos"], start_heading=tr["heading"], goal_pos=tr["goals"],
+        goal_heading=tr["goal_heading"], limits=lim, sep_h=2 * tr["radius"], sep_v=2 * tr["radius"], lookahead=100.0,
+        workspace=Workspace("sphere", (0, 0, 0), 1.0), dt=1.0, max_steps=10, target_radius=0.01,
+        arrival_radius=0.01, arrival_heading_tol=0.2, sensing_radius=tr["ds"], units="normalised",
+    )
+    traffic = TrafficState(
+        pos=tr["pos"], heading=tr["heading"], u=np.full(n, ud), w=np.zeros(n), omega=np.zeros(n),
+        active=np.ones(n, bool), goal=tr["goals"], goal_heading=tr["goal_heading"],
+    )
+    pol = NFPolicy()
+    pol._setup(sc)
+    t_pol = _time(lambda: pol.controls(traffic, sc), reps)
+    return dict(n=n, neighbours=nb, pot=t_pot, core=t_core, policy=t_pol, target=TARGETS_MS.get(n))
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repetitions")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sizes", type=int, nargs="+", default=[5, 100, 1000])
+    args = ap.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    print(f"{'N':>6} {'nbrs/ac':>8} {'potential ms':>13} {'nf_controls ms':>15} {'policy ms':>10} {'target ms':>10} {'ok':>4}")
+    for n in args.sizes:
+        r = bench(n, rng, args.quick)
+        tgt = r["target"]
+        ok = "" if tgt is None else ("yes" if r["core"] <= tgt else "NO")
+        print(f"{r['n']:>6} {r['neighbours']:>8.2f} {r['pot']:>13.3f} {r['core']:>15.3f} {r['policy']:>10.3f} "
+              f"{'' if tgt is None else f'{tgt:.1f}':>10} {ok:>4}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,40 @@
+"""Named evaluation suites: scenarios with fixed, held-out seeds.
+
+Training never uses these seeds: ``nfair train`` draws its episodes from the PPO/SAC seed's
+own sequence (seeds below 10,000), and every suite evaluates on seeds >= 10,000.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class SuiteEntry:
+    """One scenario of a suite: name, family options, env options, seeds."""
+
+    scenario: str
+    seeds: tuple[int, ...]
+    scenario_options: dict[str, Any] = field(default_factory=dict)
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+SUITES: dict[str, tuple[SuiteEntry, ...]] = {
+    # 5 aircraft in ATC units (random tracks at 10 aircraft per 10,000 NM^2, conflicts ahead)
+    "atc5": (SuiteEntry("random_atc", tuple(range(10000, 10050)), {"n_aircraft": 5}),),
+    "atc5-quick": (SuiteEntry("random_atc", tuple(range(10000, 10010)), {"n_aircraft": 5}),),
+    # 10 aircraft in ATC units, denser
+    "atc10": (SuiteEntry("random_atc", tuple(range(10000, 10030)), {"n_aircraft": 10, "density": 15.0}),),
+    # two-aircraft encounters in ATC units (deterministic geometry)
+    "encounters-atc": (SuiteEntry("head_on_atc", (10000,)), SuiteEntry("crossing_atc", (10000,))),
+    # the paper's frame: random 5-aircraft batches like NF_SPEC §9
+    "paper-random5": (SuiteEntry("random", tuple(range(10000, 10020)), {"n_aircraft": 5}),),
+}
+
+
+def get_suite(name: str) -> tuple[SuiteEntry, ...]:
+    try:
+        return SUITES[name]
+    except KeyError:
+        raise ValueError(f"unknown suite {name!r}; available: {sorted(SUITES)}") from None

@@ -1,0 +1,584 @@
+"""Train PPO or SAC (optionally as a residual on the NF controller) with shared parameters.
+
+:func:`train` is the entry point (``nfair train`` calls it through :func:`run_train`).
+One policy is shared by all aircraft: the env copies are exposed to SB3 through
+:class:`training.vec_env.NfairVecEnv` (one VecEnv slot per aircraft, respawning finished
+aircraft so the agent count stays fixed).
+
+Outputs in ``out_dir``:
+
+* ``model.zip`` + ``model.json`` (sidecar, see :mod:`training.models`) at the end;
+* ``checkpoints/step_<n>.zip`` + ``step_<n>.json`` every ``checkpoint_every`` timesteps and
+  on Ctrl-C (written atomically);
+* ``eval_log.jsonl``: one JSON line per evaluation (deterministic policy on fixed seeds,
+  the env's ``episode_metrics()`` averaged) with the reference policy's numbers on the same
+  seeds, computed once at start;
+* ``tb/``: TensorBoard logs (``rollout/``, ``train/``, ``eval/``).
+
+Timesteps count aircraft-steps (one per VecEnv slot per env step): ``n_envs * N`` per env
+step. PPO collects whole rollouts (``n_steps * n_envs * N`` timesteps), so its final count
+is the first multiple of that at or above ``timesteps``.
+
+Defaults for this env: ``substeps=10`` (a decision every 10 s in ATC units), scenario
+``random_atc`` (5 aircraft), networks 64x64, ``torch.set_num_threads(1)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import re
+import time
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .models import LearnedPolicy, algo_class, read_sidecar, save_model
+from .residual import (DEFAULT_LOG_STD, DEFAULT_SCALE, ResidualHook, init_residual_model, make_reference_policy,
+                       resolve_reference_spec)
+from .vec_env import NfairVecEnv
+
+DEFAULT_SCENARIO = "random_atc"
+DEFAULT_ENV_KWARGS: dict[str, Any] = {"substeps": 10}
+#: Seeds of the evaluation episodes (disjoint from the training reset seeds in practice).
+EVAL_SEED_BASE = 1_000_000
+_CKPT_RE = re.compile(r"^step_(\d+)\.zip$")
+
+
+def default_algo_kwargs(algo: str, residual: bool) -> dict[str, Any]:
+    """SB3 hyperparameters used unless overridden by ``algo_kwargs``."""
+    if algo == "ppo":
+        return dict(n_steps=128, batch_size=512, n_epochs=5, learning_rate=3e-4, gamma=0.99, gae_lambda=0.95,
+                    clip_range=0.2, ent_coef=0.0, vf_coef=0.5, max_grad_norm=0.5)
+    if algo == "sac":
+        return dict(buffer_size=200_000, batch_size=256, learning_rate=3e-4, gamma=0.99, tau=0.005,
+                    train_freq=1, gradient_steps=4, learning_starts=0 if residual else 2000)
+    raise ValueError(f"algo must be 'ppo' or 'sac', got {algo!r}")
+
+
+def default_policy_kwargs(algo: str, residual: bool, log_std_init: float | None) -> dict[str, Any]:
+    if algo == "ppo":
+        pk: dict[str, Any] = dict(net_arch=dict(pi=[64, 64], vf=[64, 64]))
+        pk["log_std_init"] = (DEFAULT_LOG_STD if residual else 0.0) if log_std_init is None else float(log_std_init)
+        return pk
+    return dict(net_arch=[64, 64])
+
+
+@dataclass
+class TrainResult:
+    """What :func:`train` returns.
+
+    Attributes:
+        model: the SB3 model. out_dir: the run directory. model_path: ``out_dir/model.zip``
+        (None when interrupted). num_timesteps: timesteps done. interrupted: stopped by
+        Ctrl-C (a checkpoint was saved). checkpoint: the last checkpoint written, if any.
+        evaluations: the eval records written during this call.
+    """
+
+    model: Any
+    out_dir: Path
+    model_path: Path | None
+    num_timesteps: int
+    interrupted: bool
+    checkpoint: Path | None
+    evaluations: list[dict[str, Any]]
+
+
+# ---------------------------------------------------------------------- evaluation helpers
+def run_episodes(policy: Any, scenario: Any, env_kwargs: dict[str, Any], seeds: Sequence[int]) -> list:
+    """Run one episode per seed with ``policy``; return the env's ``EpisodeMetrics`` of each."""
+    import nfair_env
+
+    env = nfair_env.parallel_env(scenario, **env_kwargs)
+    out = []
+    try:
+        for s in seeds:
+            env.reset(seed=int(s))
+            policy.reset(env)
+            for _ in range(_episode_bound(env)):  # bounded: the env truncates at max_steps
+                if not env.agents:
+                    break
+                env.step(policy.act(env))
+            out.append(env.episode_metrics())
+    finally:
+        env.close()
+    return out
+
+
+def _episode_bound(env: Any) -> int:
+    """More env steps than any episode of ``env`` can last (it truncates at max_steps)."""
+    cfg = env.config
+    bound = int(cfg.max_steps or math.ceil(env.scenario.max_steps / cfg.substeps))
+    return max(bound, int(env.max_steps)) + 2
+
+
+def summarise_metrics(metrics: Sequence[Any]) -> dict[str, Any]:
+    """Means over episodes of the headline scores (None where undefined)."""
+    def mean(vals):
+        vals = [v for v in vals if v is not None and math.isfinite(v)]
+        return float(np.mean(vals)) if vals else None
+
+    return {
+        "episodes": len(metrics),
+        "mean_path_efficiency": mean([m.mean_path_efficiency for m in metrics]),
+        "arrival_rate": mean([m.arrival_rate for m in metrics]),
+        "los_count": mean([m.los_count for m in metrics]),
+        "los_seconds": mean([m.los_seconds for m in metrics]),
+        "collisions": mean([m.collisions for m in metrics]),
+        "min_separation": min((m.min_separation for m in metrics), default=None),
+        "mean_time_to_goal": mean([m.mean_time_to_goal for m in metrics]),
+        "limit_violations": int(sum(m.limit_violations for m in metrics)),
+    }
+
+
+def append_jsonl(path: Path, record: dict[str, Any]) -> None:
+    """Append one JSON line with a single ``O_APPEND`` write (atomic for readers of whole lines)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    line = (json.dumps(record, sort_keys=True) + "\n").encode()
+    fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line)
+    finally:
+        os.close(fd)
+
+
+# ---------------------------------------------------------------------- callbacks
+def _callbacks():
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Periodic(BaseCallback):
+        """Fires ``fire()`` when num_timesteps crosses a multiple of ``every``.
+
+        On-policy algorithms check at rollout start (right after the update, so the saved or
+        evaluated parameters include all data counted); off-policy ones after every step.
+        """
+
+        def __init__(self, every: int) -> None:
+            super().__init__()
+            self.every = int(every)
+            self.next_at = 0
+
+        def _init_callback(self) -> None:
+            self.next_at = (self.num_timesteps // self.every + 1) * self.every
+
+        def _maybe(self) -> None:
+            if self.num_timesteps >= self.next_at:
+                self.fire()
+                self.next_at = (self.num_timesteps // self.every + 1) * self.every
+
+        def _on_rollout_start(self) -> None:
+            if self._on_policy():
+                self._maybe()
+
+        def _on_step(self) -> bool:
+            if not self._on_policy():
+                self._maybe()
+            return True
+
+        def _on_policy(self) -> bool:
+            from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+            return isinstance(self.model, OnPolicyAlgorithm)
+
+        def fire(self) -> None:  # pragma: no cover - overridden
+            raise NotImplementedError
+
+    class CheckpointCb(_Periodic):
+        def __init__(self, every: int, saver) -> None:
+            super().__init__(every)
+            self.saver = saver
+
+        def fire(self) -> None:
+            self.saver()
+
+    class EvalCb(_Periodic):
+        def __init__(self, every: int, evaluator) -> None:
+            super().__init__(every)
+            self.evaluator = evaluator
+
+        def fire(self) -> None:
+            rec = self.evaluator()
+            for k, v in rec["policy"].items():
+                if isinstance(v, (int, float)) and v is not None:
+                    self.logger.record(f"eval/{k}", v)
+            for k, v in (rec.get("reference") or {}).items():
+                if isinstance(v, (int, float)) and v is not None:
+                    self.logger.record(f"eval/reference_{k}", v)
+
+    class TqdmCb(BaseCallback):
+        """A plain tqdm progress bar (SB3's own needs ``rich``)."""
+
+        def __init__(self, total: int) -> None:
+            super().__init__()
+            self.total = int(total)
+            self.bar = None
+
+        def _on_training_start(self) -> None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=self.total, initial=min(self.num_timesteps, self.total), unit="step",
+                            dynamic_ncols=True, smoothing=0.05)
+
+        def _on_step(self) -> bool:
+            if self.bar is not None and self.n_calls % 20 == 0:
+                self.bar.update(min(self.num_timesteps, self.total) - self.bar.n)
+            return True
+
+        def close(self) -> None:
+            if self.bar is not None:
+                self.bar.n = min(self.num_timesteps, self.total)
+                self.bar.close()
+                self.bar = None
+
+        def _on_training_end(self) -> None:
+            self.close()
+
+    return CheckpointCb, EvalCb, TqdmCb
+
+
+# ---------------------------------------------------------------------- env construction
+def make_training_env(
+    scenario: Any, n_envs: int, env_kwargs: dict[str, Any], residual: bool, reference: str = "auto",
+    scale: float = DEFAULT_SCALE, obs_includes_nf_action: bool = True, safety_sep: float | None = None,
+    respawn: bool = True, seed: int | None = None, safety_case2: bool = False,
+) -> NfairVecEnv:
+    """The :class:`NfairVecEnv` used for training (with a :class:`ResidualHook` if residual)."""
+    hook = None
+    if residual:
+        spec = resolve_reference_spec(reference)
+        hook = ResidualHook(lambda: make_reference_policy(spec), scale=scale,
+                            obs_includes_nf_action=obs_includes_nf_action, safety_sep=safety_sep,
+                            safety_case2=safety_case2)
+    return NfairVecEnv(scenario, n_envs=n_envs, env_kwargs=env_kwargs, respawn=respawn, hook=hook, seed=seed)
+
+
+def _scenario_meta(scenario: Any) -> dict[str, Any]:
+    from nfair_env.scenarios import Scenario
+
+    if isinstance(scenario, Scenario):
+        return {"scenario": scenario.name, "scenario_dict": scenario.to_dict()}
+    return {"scenario": str(scenario), "scenario_dict": None}
+
+
+def list_checkpoints(out_dir: str | os.PathLike) -> list[tuple[int, Path]]:
+    """(timesteps, path) of the checkpoints in ``out_dir/checkpoints``, oldest first."""
+    d = Path(out_dir) / "checkpoints"
+    if not d.is_dir():
+        return []
+    found = []
+    for p in d.iterdir():
+        m = _CKPT_RE.match(p.name)
+        if m and p.with_suffix(".json").is_file():
+            found.append((int(m.group(1)), p))
+    return sorted(found)
+
+
+def _latest_saved(out_dir: Path) -> Path | None:
+    """The checkpoint (or final model) with the most timesteps, or None."""
+    cands = [(n, p) for n, p in list_checkpoints(out_dir)]
+    final = out_dir / "model.zip"
+    if final.is_file() and final.with_suffix(".json").is_file():
+        cands.append((int(read_sidecar(final).get("num_timesteps", 0)), final))
+    return max(cands, key=lambda c: c[0])[1] if cands else None
+
+
+# ---------------------------------------------------------------------- train
+def train(
+    algo: str = "ppo",
+    residual: bool = False,
+    scenario: Any = DEFAULT_SCENARIO,
+    timesteps: int = 200_000,
+    seed: int = 0,
+    out_dir: str | os.PathLike = "runs/ppo",
+    n_envs: int = 8,
+    env_kwargs: dict[str, Any] | None = None,
+    eval_every: int = 20_000,
+    checkpoint_every: int = 50_000,
+    resume: bool = False,
+    *,
+    eval_episodes: int = 5,
+    reference: str = "auto",
+    scale: float = DEFAULT_SCALE,
+    obs_includes_nf_action: bool = True,
+    safety_sep: float | None = None,
+    safety_case2: bool = False,
+    log_std_init: float | None = None,
+    algo_kwargs: dict[str, Any] | None = None,
+    policy_kwargs: dict[str, Any] | None = None,
+    progress_bar: bool = False,
+    tensorboard: bool = True,
+    callbacks: Sequence[Any] | None = None,
+    save_replay_buffer: bool = False,
+    torch_threads: int | None = 1,
+    verbose: int = 0,
+) -> TrainResult:
+    """Train a shared-parameter PPO or SAC policy (or residual on the reference controller).
+
+    Args:
+        algo: "ppo" or "sac".
+        residual: learn a residual on top of the reference policy (``reference``).
+        scenario: scenario name, JSON path or Scenario object.
+        timesteps: total aircraft-steps to train for (the total including a resumed part).
+        seed: seeds SB3 (torch, numpy) and the env reset sequence (``PPO(seed=...)``).
+        out_dir: run directory (created).
+        n_envs: env copies (VecEnv slots = n_envs * N aircraft).
+        env_kwargs: ``nfair_env.parallel_env`` kwargs (default ``{"substeps": 10}``; given
+            keys update the default).
+        eval_every: timesteps between evaluations (0 = none; a final one runs at the end).
+        checkpoint_every: timesteps between checkpoints (0 = none).
+        resume: continue from the latest checkpoint in ``out_dir`` (the run's stored settings
+            win over differing arguments, except ``timesteps``/frequencies/progress bar);
+            without a checkpoint, training starts fresh.
+        eval_episodes: episodes per evaluation (seeds ``EVAL_SEED_BASE + i``).
+        reference: reference policy spec for residual training and evaluation comparisons
+            ("auto", "nf", "direct", "module:Class"; see :mod:`training.residual`).
+        scale, obs_includes_nf_action, safety_sep, safety_case2: residual options (:mod:`training.residual`).
+        log_std_init: initial log std (default -1.5 residual, 0 otherwise; PPO; SAC residual).
+        algo_kwargs: SB3 hyperparameters overriding :func:`default_algo_kwargs`.
+        policy_kwargs: SB3 policy kwargs overriding :func:`default_policy_kwargs`.
+        progress_bar: show a tqdm progress bar.
+        tensorboard: write TensorBoard logs to ``out_dir/tb``.
+        callbacks: extra SB3 callbacks.
+        save_replay_buffer: SAC: also save the replay buffer with each checkpoint
+            (``checkpoints/replay_buffer.pkl``, the latest only) and reload it on resume.
+        torch_threads: ``torch.set_num_threads`` (None leaves it).
+        verbose: SB3 verbosity.
+
+    Returns:
+        A :class:`TrainResult`. On Ctrl-C a checkpoint is saved and the result has
+        ``interrupted=True`` (no ``model.zip``).
+    """
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    if torch_threads is not None:
+        torch.set_num_threads(int(torch_threads))
+    algo = algo.lower()
+    Algo = algo_class(algo)
+    if not isinstance(timesteps, (int, np.integer)) or timesteps < 1:
+        raise ValueError(f"timesteps must be an integer >= 1, got {timesteps!r}")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    ckpt_dir = out_dir / "checkpoints"
+
+    start_from = _latest_saved(out_dir) if resume else None
+    if resume and start_from is None:
+        warnings.warn(f"resume: no checkpoint in {out_dir}; starting a new run", stacklevel=2)
+
+    if start_from is not None:
+        meta = read_sidecar(start_from)
+        _report_differences(meta, algo=algo, residual=residual, scenario=_scenario_meta(scenario)["scenario"],
+                            n_envs=n_envs, seed=seed)
+        algo, residual = meta["algo"], bool(meta["residual"])
+        Algo = algo_class(algo)
+        from .models import scenario_from_meta
+
+        scenario = scenario_from_meta(meta)
+        env_kwargs_full = dict(meta["env_kwargs"])
+        n_envs, seed = int(meta["n_envs"]), int(meta["seed"])
+        reference_spec = meta.get("reference") or reference
+    else:
+        env_kwargs_full = {**DEFAULT_ENV_KWARGS, **dict(env_kwargs or {})}
+        reference_spec = reference
+        meta = None
+
+    # the reference policy is needed for residual training; for evaluation it is optional
+    try:
+        reference_spec = resolve_reference_spec(reference_spec)
+    except ImportError:
+        if residual:
+            raise
+        reference_spec = None
+
+    if meta is None:
+        ak = {**default_algo_kwargs(algo, residual), **dict(algo_kwargs or {})}
+        pk = {**default_policy_kwargs(algo, residual, log_std_init), **dict(policy_kwargs or {})}
+        meta = {
+            "algo": algo, "residual": bool(residual), "scale": float(scale) if residual else 1.0,
+            "obs_includes_nf_action": bool(obs_includes_nf_action) if residual else False,
+            "safety_sep": safety_sep if residual else None,
+            "safety_case2": bool(safety_case2) if residual else False, "reference": reference_spec,
+            **_scenario_meta(scenario), "env_kwargs": env_kwargs_full, "n_envs": int(n_envs), "seed": int(seed),
+            "algo_kwargs": ak, "policy_kwargs": pk,
+            "log_std_init": ((DEFAULT_LOG_STD if log_std_init is None else float(log_std_init)) if residual
+                             else log_std_init),
+        }
+    meta = {**meta, "total_timesteps": int(timesteps)}
+    run_meta = dict(meta)
+
+    venv = make_training_env(
+        scenario, n_envs, env_kwargs_full, residual, reference=meta["reference"] or "auto", scale=meta["scale"],
+        obs_includes_nf_action=meta["obs_includes_nf_action"], safety_sep=meta["safety_sep"],
+        safety_case2=bool(meta.get("safety_case2", False)), respawn=True,
+    )
+    venv_m = VecMonitor(venv)
+    tb = str(out_dir / "tb") if tensorboard else None
+
+    if start_from is not None:
+        custom = {"tensorboard_log": tb, "verbose": verbose}
+        model = Algo.load(str(start_from), env=venv_m, device="cpu", **custom)
+        venv.seed(int(seed) + int(model.num_timesteps))  # a fresh, deterministic reset stream
+        rb = ckpt_dir / "replay_buffer.pkl"
+        if algo == "sac" and rb.is_file():
+            model.load_replay_buffer(str(rb))
+        elif algo == "sac":
+            warnings.warn("resume: no saved replay buffer; SAC restarts with an empty buffer", stacklevel=2)
+    else:
+        ak = dict(meta["algo_kwargs"])
+        pk = dict(meta["policy_kwargs"])
+        if algo == "ppo" and "batch_size" not in (algo_kwargs or {}):
+            ak["batch_size"] = _fitting_batch_size(int(ak["n_steps"]) * venv.num_envs, int(ak["batch_size"]))
+            meta["algo_kwargs"] = run_meta["algo_kwargs"] = ak
+        model = Algo("MlpPolicy", venv_m, seed=int(seed), device="cpu", policy_kwargs=pk, tensorboard_log=tb,
+                     verbose=verbose, **ak)
+        if residual:
+            init_residual_model(model, meta["log_std_init"])
+
+    done_before = int(model.num_timesteps)
+    remaining = int(timesteps) - done_before
+    evaluations: list[dict[str, Any]] = []
+    last_ckpt: list[Path | None] = [None]
+
+    def save_checkpoint() -> Path:
+        p = save_model(model, ckpt_dir / f"step_{int(model.num_timesteps)}.zip", run_meta)
+        if save_replay_buffer and algo == "sac":
+            tmp = ckpt_dir / ".replay_buffer.tmp.pkl"
+            model.save_replay_buffer(str(tmp))
+            os.replace(tmp, ckpt_dir / "replay_buffer.pkl")
+        last_ckpt[0] = p
+        return p
+
+    eval_seeds = [EVAL_SEED_BASE + i for i in range(int(eval_episodes))]
+    ref_summary: dict[str, Any] | None = None
+    if (eval_every or 0) > 0 and eval_episodes > 0 and reference_spec is not None:
+        ref_summary = summarise_metrics(
+            run_episodes(make_reference_policy(reference_spec), scenario, env_kwargs_full, eval_seeds))
+
+    def evaluate() -> dict[str, Any]:
+        pol = LearnedPolicy(model, meta, reference=make_reference_policy(reference_spec) if residual else None)
+        t0 = time.perf_counter()
+        summ = summarise_metrics(run_episodes(pol, scenario, env_kwargs_full, eval_seeds))
+        rec = {"timesteps": int(model.num_timesteps), "wall_time": time.time(), "eval_s": time.perf_counter() - t0,
+               "policy": summ, "reference": ref_summary, "reference_name": reference_spec, "seeds": eval_seeds}
+        append_jsonl(out_dir / "eval_log.jsonl", rec)
+        evaluations.append(rec)
+        return rec
+
+    CheckpointCb, EvalCb, TqdmCb = _callbacks()
+    cbs: list[Any] = []
+    if checkpoint_every and checkpoint_every > 0:
+        cbs.append(CheckpointCb(checkpoint_every, save_checkpoint))
+    do_eval = bool(eval_every and eval_every > 0 and eval_episodes > 0)
+    if do_eval:
+        cbs.append(EvalCb(eval_every, evaluate))
+    bar = TqdmCb(int(timesteps)) if progress_bar else None
+    if bar is not None:
+        cbs.append(bar)
+    cbs.extend(callbacks or [])
+
+    interrupted = False
+    try:
+        if remaining > 0:
+            model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=start_from is None,
+                        tb_log_name=algo.upper() + ("_residual" if residual else ""), progress_bar=False)
+    except KeyboardInterrupt:
+        interrupted = True
+        save_checkpoint()
+    finally:
+        if bar is not None:
+            bar.close()
+
+    model_path = None
+    if not interrupted:
+        final = out_dir / "model.zip"
+        if remaining > 0 or start_from != final:
+            if do_eval:
+                evaluate()
+            model_path = save_model(model, final, run_meta)
+        else:  # resumed a finished run: nothing to do
+            model_path = final
+    venv_m.close()
+    return TrainResult(model=model, out_dir=out_dir, model_path=model_path, num_timesteps=int(model.num_timesteps),
+                       interrupted=interrupted, checkpoint=last_ckpt[0], evaluations=evaluations)
+
+
+def _fitting_batch_size(rollout: int, wanted: int) -> int:
+    """The largest minibatch size <= ``wanted`` that divides the PPO rollout (no ragged batch)."""
+    for b in range(min(wanted, rollout), 0, -1):
+        if rollout % b == 0:
+            return b
+    return 1
+
+
+def _report_differences(meta: dict[str, Any], **given: Any) -> None:
+    diffs = [f"{k}: stored {meta.get(k)!r}, given {v!r}" for k, v in given.items()
+             if k in meta and v is not None and meta.get(k) != v]
+    if diffs:
+        warnings.warn("resume: using the run's stored settings; differing arguments ignored: " + "; ".join(diffs),
+                      stacklevel=3)
+
+
+# ---------------------------------------------------------------------- CLI helpers
+def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the ``nfair train`` options to ``parser`` (used by ``training/cli.py``)."""
+    parser.add_argument("--algo", choices=["ppo", "sac"], default="ppo", help="RL algorithm (default ppo)")
+    parser.add_argument("--residual", action="store_true", help="learn a residual on top of the NF controller")
+    parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
+                        help=f"scenario name or JSON path (default {DEFAULT_SCENARIO})")
+    parser.add_argument("--timesteps", type=int, default=200_000, help="total aircraft-steps (default 200000)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--out", required=True, help="run directory")
+    parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
+    parser.add_argument("--n-envs", type=int, default=8, help="env copies (default 8)")
+    parser.add_argument("--substeps", type=int, default=DEFAULT_ENV_KWARGS["substeps"],
+                        help=f"integration substeps per decision (default {DEFAULT_ENV_KWARGS['substeps']})")
+    parser.add_argument("--n-aircraft", type=int, default=None, help="aircraft per copy (scenarios that accept it)")
+    parser.add_argument("--max-steps", type=int, default=None, help="env steps before truncation")
+    parser.add_argument("--eval-every", type=int, default=20_000, help="timesteps between evaluations (0 = off)")
+    parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
+    parser.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps between checkpoints (0 = off)")
+    parser.add_argument("--scale", type=float, default=DEFAULT_SCALE, help="residual scale (action units)")
+    parser.add_argument("--no-nf-obs", action="store_true",
+                        help="residual: do not append the NF action to the observation")
+    parser.add_argument("--safety-sep", type=float, default=None,
+                        help="residual: use the pure NF action when a neighbour is within this normalised separation")
+    parser.add_argument("--safety-case2", action="store_true",
+                        help="residual: use the pure NF action where the NF is in case 2 of its speed law")
+    parser.add_argument("--reference", default="auto", help="reference policy: auto, nf, direct or module:Class")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
+    parser.add_argument("--verbose", type=int, default=0)
+    return parser
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """Run :func:`train` from parsed :func:`add_train_arguments` options; returns an exit code."""
+    env_kwargs: dict[str, Any] = {"substeps": args.substeps}
+    if args.n_aircraft is not None:
+        env_kwargs["n_aircraft"] = args.n_aircraft
+    if args.max_steps is not None:
+        env_kwargs["max_steps"] = args.max_steps
+    res = train(
+        algo=args.algo, residual=args.residual, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed,
+        out_dir=args.out, n_envs=args.n_envs, env_kwargs=env_kwargs, eval_every=args.eval_every,
+        checkpoint_every=args.checkpoint_every, resume=args.resume, eval_episodes=args.eval_episodes,
+        reference=args.reference, scale=args.scale, obs_includes_nf_action=not args.no_nf_obs,
+        safety_sep=args.safety_sep, safety_case2=args.safety_case2, progress_bar=not args.no_progress,
+        tensorboard=not args.no_tensorboard,
+        verbose=args.verbose,
+    )
+    if res.interrupted:
+        print(f"interrupted at {res.num_timesteps} timesteps; checkpoint {res.checkpoint}; "
+              f"continue with --resume --out {res.out_dir}")
+        return 130
+    print(f"trained {res.num_timesteps} timesteps; model {res.model_path}")
+    if res.evaluations:
+        last = res.evaluations[-1]
+        print("eval:", json.dumps({"policy": last["policy"], "reference": last["reference"]}, indent=1))
+    return 0
