@@ -1,1 +1,14 @@
-"""Reference policies: the seed paper's navigation-function controller and a direct-to-goal floor."""
+"""Reference policies: the seed paper's navigation-function controller and a direct-to-goal floor.
+
+>>> from baselines import NFPolicy, NFOptions, DirectPolicy
+>>> nf = NFPolicy()                                   # the paper's law as written
+>>> nf_fwd = NFPolicy(NFOptions(law="forward"))       # NF_SPEC §9.1 forward-flight variant
+"""
+
+from .base import Policy, actions_dict
+from .direct import DirectPolicy
+from .navigation_function import NFParams, Potential, potential
+from .nf_controller import NFControls, NFFrame, NFOptions, NFPolicy, nf_controls
+
+__all__ = ["DirectPolicy", "NFControls", "NFFrame", "NFOptions", "NFParams", "NFPolicy", "Policy", "Potential",
+           "actions_dict", "nf_controls", "potential"]

@@ -39,8 +39,12 @@ import numpy as np
 FORMS = ("product", "rvf")
 
 #: Up to this many aircraft the neighbour pairs come from a dense distance matrix, above it
-#: from a k-d tree (measured crossover, ``benchmarks/bench_nf.py``).
-DENSE_PAIRS_MAX_N = 48
+#: from a k-d tree (they cost about the same at N ~ 10-20).
+DENSE_PAIRS_MAX_N = 16
+
+#: Up to this many aircraft (product form) the potential is evaluated over all N x N pairs
+#: with no neighbour search (measured crossover with the sparse path: N ~ 15).
+DENSE_EVAL_MAX_N = 12
 
 #: The relation-verification form enumerates 2^K - 1 relations over all K = N - 1 others.
 RVF_MAX_OTHERS = 8
@@ -286,13 +290,15 @@ class _Pairs:
     Attributes:
         pi, pj: (M,) int, i and j of each ordered pair, sorted by i.
         rank: (M,) position of the pair within i's segment. kmax: largest segment.
+        n: aircraft. nb: aircraft per independent block (n, or n / 2 for the stacked stencil).
         rs2: (M,) (r_i + r_j)^2. bs: (M,) d_s^2 - (r_i + r_j)^2 (> 0).
     """
 
-    __slots__ = ("pi", "pj", "rank", "kmax", "rs2", "bs", "n")
+    __slots__ = ("pi", "pj", "rank", "kmax", "rs2", "bs", "n", "nb")
 
     def __init__(self, pairs: np.ndarray, radii: np.ndarray, params: NFParams, n: int) -> None:
         self.n = n
+        self.nb = n  # aircraft per independent block (the RVF's fixed list has nb - 1 others)
         self.pi = np.ascontiguousarray(pairs[:, 0])
         self.pj = np.ascontiguousarray(pairs[:, 1])
         self.rank, self.kmax = _segments(self.pi, n)
@@ -307,6 +313,7 @@ class _Pairs:
         out = object.__new__(_Pairs)
         n = self.n
         out.n = 2 * n
+        out.nb = self.nb
         out.pi = np.concatenate((self.pi, self.pi + n))
         out.pj = np.concatenate((self.pj, self.pj + n))
         out.rank = np.concatenate((self.rank, self.rank))
@@ -370,13 +377,14 @@ def _evaluate(
         if params.form == "product":
             G, loo = _product_G(bh, pi, pr.rank, pr.kmax, n)
         else:
-            if n - 1 > RVF_MAX_OTHERS:
+            nb = pr.nb
+            if nb - 1 > RVF_MAX_OTHERS:
                 raise ValueError(
-                    f"NFParams.form 'rvf' supports at most {RVF_MAX_OTHERS + 1} aircraft (2^(N-1) relations), got {n}"
+                    f"NFParams.form 'rvf' supports at most {RVF_MAX_OTHERS + 1} aircraft (2^(N-1) relations), got {nb}"
                 )
-            pj = pr.pj
-            Bd = np.ones((n, max(n - 1, 0)))
-            col = pj - (pj > pi)
+            pjb, pib = pr.pj % nb, pi % nb  # slot of j in i's fixed list of the nb - 1 others
+            Bd = np.ones((n, max(nb - 1, 0)))
+            col = pjb - (pjb > pib)
             Bd[pi, col] = np.where(collided.take(pi), 1.0, bh)  # collided rows are overwritten below
             G, dGd = _rvf_dense(Bd, params.lam, params.h)
             loo = dGd[pi, col]
@@ -482,51 +490,49 @@ def _evaluate_dense(
     Returns:
         phi (B, N), grad_self (B, N, 3), collided (B, N), G (B, N),
         x (B, N, N) normalised pair distances (diagonal 2), and the pair terms
-        (cgp (B, N), wx, wy, wz (B, N, N)) with grad_j Phi_i = cgp[i] * [wx, wy, wz][i, j].
+        (cgp (B, N), w3 (B, N, N, 3)) with grad_j Phi_i = cgp[i] * w3[i, j].
     """
     k = params.k
     rs2, bs = _dense_geometry(radii, params) if geometry is None else geometry
-    e = self_pos - goals
-    ex, ey, ez = e[..., 0], e[..., 1], e[..., 2]
-    gamma = ex * ex + ey * ey + ez * ez
+    e = self_pos - goals  # (B, N, 3)
+    ex, ey = e[..., 0], e[..., 1]
+    gamma = np.add.reduce(e * e, 2)
     p = ex * jx + ey * jy
     H = params.eps_nh + p * p
-    qx, qy, qz = self_pos[..., 0], self_pos[..., 1], self_pos[..., 2]
     rw = params.workspace_radius - radii
-    beta0 = rw * rw - (qx * qx + qy * qy + qz * qz)
+    beta0 = rw * rw - np.add.reduce(self_pos * self_pos, 2)
 
-    dx = self_pos[:, :, None, 0] - nbr_pos[:, None, :, 0]
-    dy = self_pos[:, :, None, 1] - nbr_pos[:, None, :, 1]
-    dz = self_pos[:, :, None, 2] - nbr_pos[:, None, :, 2]
-    x = (dx * dx + dy * dy + dz * dz - rs2) / bs
+    d = self_pos[:, :, None, :] - nbr_pos[:, None, :, :]  # (B, N, N, 3)
+    x = (np.add.reduce(d * d, 3) - rs2) / bs  # diagonal: (0 + 2) / 1 = 2
     collided = (beta0 <= 0.0) | (np.minimum.reduce(x, 2) <= 0.0)
-    om = 1.0 - np.minimum(np.maximum(x, 0.0), 1.0)
+    # x < 0 only on rows of collided aircraft, which are overwritten below: clip at 1 only
+    om = 1.0 - np.minimum(x, 1.0)
     om2 = om * om
-    bh = 1.0 - om2 * om
-    spd = 6.0 * om2 / bs
-    # leave-one-out products along j (division-free)
-    pre = np.empty(bh.shape[:2] + (bh.shape[2] + 1,))
+    bh = 1.0 - om2 * om  # S(x)
+    spd = 6.0 * om2 / bs  # S'(x) * 2 / bs
+    # leave-one-out products along j (division-free prefix/suffix products)
+    nn = bh.shape[2]
+    pre = np.empty(bh.shape[:2] + (nn + 1,))
     pre[..., 0] = 1.0
     np.multiply.accumulate(bh, 2, out=pre[..., 1:])
     suf = np.empty(bh.shape)
     suf[..., -1] = 1.0
-    if bh.shape[2] > 1:
+    if nn > 1:
         np.multiply.accumulate(bh[..., :0:-1], 2, out=suf[..., -2::-1])
     G = pre[..., -1]
-    wl = pre[..., :-1] * suf * spd
-    wx, wy, wz = wl * dx, wl * dy, wl * dz
-    Gx, Gy, Gz = np.add.reduce(wx, 2), np.add.reduce(wy, 2), np.add.reduce(wz, 2)
+    wl = pre[..., :-1] * suf * spd  # (dG_i/dbhat_ij) S'(x_ij) 2 / bs
+    w3 = wl[..., None] * d  # (dG_i/dbhat_ij) grad_i bhat_ij, (B, N, N, 3)
+    gradG = np.add.reduce(w3, 2)
 
-    g = G / params.X
+    N = gamma
+    fp = None
     act = G < params.X
     if act.any():
-        f = np.where(act, params.Y * (1.0 - g * g * (3.0 - 2.0 * g)), 0.0)
+        g = G / params.X
+        N = gamma + np.where(act, params.Y * (1.0 - g * g * (3.0 - 2.0 * g)), 0.0)
         fp = np.where(act, (6.0 * params.Y / params.X) * g * (g - 1.0), 0.0)
-        N = gamma + f
-    else:
-        fp = None
-        N = gamma
-    B = H * G * beta0
+    GB = G * beta0
+    B = H * GB
     anyc = collided.any()
     if anyc:
         ok = ~collided
@@ -535,21 +541,20 @@ def _evaluate_dense(
     base = N**k + B
     c = base ** (-1.0 / k - 1.0)
     phi = N * base * c
-    nkc = (N / k) * c
-    Bc = B * c
-    a = 2.0 * p * G * beta0 * nkc
-    b = 2.0 * H * G * nkc
-    cg = -nkc * H * beta0 if fp is None else Bc * fp - nkc * H * beta0
-    grad = np.empty(self_pos.shape)
-    grad[..., 0] = 2.0 * Bc * ex - a * jx + b * qx + cg * Gx
-    grad[..., 1] = 2.0 * Bc * ey - a * jy + b * qy + cg * Gy
-    grad[..., 2] = 2.0 * Bc * ez + b * qz + cg * Gz
+    nkc = N * c / k
+    a = 2.0 * p * GB * nkc
+    hb = H * beta0 * nkc
+    cg = -hb if fp is None else B * c * fp - hb
+    # grad = 2 B c e - a Jhat_d + 2 H G nkc q + cg grad G
+    grad = (2.0 * B * c)[..., None] * e + (2.0 * H * G * nkc)[..., None] * self_pos + cg[..., None] * gradG
+    grad[..., 0] -= a * jx
+    grad[..., 1] -= a * jy
     cgp = -cg
     if anyc:
         phi[collided] = 1.0
         grad[collided] = 0.0
         cgp[collided] = 0.0
-    return phi, grad, collided, G, x, (cgp, wx, wy, wz)
+    return phi, grad, collided, G, x, (cgp, w3)
 
 
 def goal_axes(goal_headings: np.ndarray) -> np.ndarray:
@@ -580,7 +585,7 @@ def potential(
             outside d_s are harmless (their term is 1). ``None``: every pair within d_s.
         method: "sparse" (neighbour pairs, then flat pair lists), "dense" (all N x N pairs
             at once, product form only, ignores ``pairs``; no neighbour search) or "auto"
-            (dense for the product form without ``pairs`` and N <= ``DENSE_PAIRS_MAX_N``).
+            (dense for the product form without ``pairs`` and N <= ``DENSE_EVAL_MAX_N``).
             Both give the same values up to rounding.
 
     Returns:
@@ -596,19 +601,15 @@ def potential(
     radii = np.broadcast_to(np.asarray(radii, dtype=np.float64), (n,))
     gh = np.broadcast_to(np.asarray(goal_headings, dtype=np.float64), (n,))
     jx, jy = np.cos(gh), np.sin(gh)
-    dense = method == "dense" or (method == "auto" and pairs is None and n <= DENSE_PAIRS_MAX_N)
+    dense = method == "dense" or (method == "auto" and pairs is None and n <= DENSE_EVAL_MAX_N)
     if dense and params.form != "product":
         if method == "dense":
             raise ValueError("method 'dense' supports only NFParams.form 'product'")
         dense = False
     if dense:
-        phi, gs, col, G, x, (cgp, wx, wy, wz) = _evaluate_dense(pos[None], pos[None], goals, jx, jy, radii, params)
+        phi, gs, col, G, x, (cgp, w3) = _evaluate_dense(pos[None], pos[None], goals, jx, jy, radii, params)
         i, j = np.nonzero(x[0] < 1.0)
-        gp = np.empty((i.shape[0], 3))
-        cij = cgp[0].take(i)
-        gp[:, 0] = cij * wx[0, i, j]
-        gp[:, 1] = cij * wy[0, i, j]
-        gp[:, 2] = cij * wz[0, i, j]
+        gp = cgp[0].take(i)[:, None] * w3[0, i, j]
         pairs = np.stack([i, j], axis=1).astype(np.int64)
         return Potential(phi=phi[0], grad_self=gs[0], pairs=pairs, grad_pairs=gp, collided=col[0], G=G[0])
     if pairs is None:
@@ -649,5 +650,6 @@ __all__ = [
     "goal_axes",
     "FORMS",
     "DENSE_PAIRS_MAX_N",
+    "DENSE_EVAL_MAX_N",
     "RVF_MAX_OTHERS",
 ]

@@ -24,7 +24,15 @@ Two laws (``NFOptions.law``):
   (||n - n_d|| > c + b) u = +|u| and the heading reference is the heading of -grad_h Phi;
   sigma_Phi is computed with the actual P u; inside, the paper's sgn(p) logic. omega_max is
   mandatory (default 0.005 rad per normalised time unit). It gives up per-aircraft
-  monotonicity of Phi outside the cylinder.
+  monotonicity of Phi outside the cylinder, and it collides in exactly symmetric head-on /
+  crossing encounters (it flies into the saddle). Two additions of ours: optionally an
+  aircraft that can reverse runs the faithful law while any neighbour is within d_s
+  (``forward_fallback="neighbours"``, §9.1's suggested safeguard; off by default), and an
+  aircraft that cannot reverse (u_min > 0, ``can_reverse``) flies forward everywhere, inside
+  the target cylinder too.
+
+Where Phi_i = 1 (the law is undefined: contact of the NF spheres, e.g. a loss of separation
+in the SI frame) the aircraft flies straight away from the contact (``collided_mode``).
 """
 
 from __future__ import annotations
@@ -41,7 +49,7 @@ from nfair_env.state import TrafficState
 
 from .base import actions_dict
 from .navigation_function import (
-    DENSE_PAIRS_MAX_N,
+    DENSE_EVAL_MAX_N,
     NFParams,
     _dense_geometry,
     _evaluate,
@@ -108,11 +116,13 @@ class NFOptions:
         blend: reference-heading regularisation near rho = 0 (§4.8): "vector" (default,
             v = sgn(p) grad_h Phi + max(0, eps_rho - rho) J_d) or "angle" (the angle blend
             phi_d + (rho / eps_rho) wrap(phi_nh - phi_d) used by the NF_SPEC prototype).
-        forward_fallback: forward law only: "none" (NF_SPEC §9.1 as written) or (default)
+        forward_fallback: forward law only: "none" (default: NF_SPEC §9.1 as written) or
             "neighbours" (an aircraft with any neighbour within d_s, i.e. G_i < 1, runs the
             faithful law, which restores the per-aircraft Phi decrease during encounters;
-            NF_SPEC §9.1's "untested safeguard"). Aircraft that cannot reverse never fall
-            back (see ``can_reverse`` of :func:`nf_controls`).
+            NF_SPEC §9.1's "untested safeguard"; it avoids the collisions of "none" in exactly
+            symmetric head-on / crossing encounters, but on paper5 it makes aircraft 3 speed
+            up for 25 steps). Aircraft that cannot reverse never fall back (see
+            ``can_reverse`` of :func:`nf_controls`).
         collided_mode: controls where Phi_i = 1 (NF-sphere contact, e.g. a loss of
             separation in the SI frame, or outside the workspace ball), where the law is
             undefined: "escape" (default, [OURS]: fly at u_d straight away from the contacts)
@@ -134,7 +144,7 @@ class NFOptions:
     theta_hat: float = math.radians(15.0)
     tau: float = 1e-2
     blend: str = "vector"
-    forward_fallback: str = "neighbours"
+    forward_fallback: str = "none"
     collided_mode: str = "escape"
 
     def __post_init__(self) -> None:
@@ -155,7 +165,8 @@ class NFOptions:
         _num(self, "u_max_factor", 1.0, lo_open=False)
         if not self.theta0 < self.theta_hat <= math.pi / 2:
             raise ValueError(
-                f"NFOptions.theta0 < theta_hat <= pi/2 required, got theta0={self.theta0!r}, theta_hat={self.theta_hat!r}"
+                "NFOptions.theta0 < theta_hat <= pi/2 required, "
+                f"got theta0={self.theta0!r}, theta_hat={self.theta_hat!r}"
             )
         if self.law == "forward" and self.omega_max is None:
             object.__setattr__(self, "omega_max", FORWARD_OMEGA_MAX)
@@ -402,14 +413,14 @@ def nf_controls(
     cc = opt.c if opt.c is not None else (0.01 if c is None else float(c))
     bb = opt.b if opt.b is not None else cc
     jx, jy = np.cos(gh), np.sin(gh)
-    dense = pairs is None and params.form == "product" and n <= DENSE_PAIRS_MAX_N
+    dense = pairs is None and params.form == "product" and n <= DENSE_EVAL_MAX_N
     pr = None
     if dense:
         geom = _dense_geometry(radii, params)
-        phi1, g1, col1, G1, _, (cgp, wx, wy, wz) = _evaluate_dense(pos[None], pos[None], goals, jx, jy, radii, params, geom)
+        phi1, g1, col1, G1, _, (cgp, w3) = _evaluate_dense(pos[None], pos[None], goals, jx, jy, radii, params, geom)
         phi, g, col, G = phi1[0], g1[0], col1[0], G1[0]
-        vx, vy, vz = vel.T
-        dphidt = cgp[0] * (wx[0] @ vx + wy[0] @ vy + wz[0] @ vz)
+        # dPhi_i/dt = sum_j cgp_i w3_ij . v_j
+        dphidt = cgp[0] * np.einsum("ijk,jk->i", w3[0], vel)
         m = 0
     else:
         if pairs is None:
@@ -486,8 +497,6 @@ def nf_controls(
     w = (1.0 - np.minimum(np.minimum(sigma_phi, sigma_n), sigma_alpha)) * tt * mag
 
     # --- reference heading and its rate (§4.8, §4.9)
-    p = ex * jx + ey * jy
-    phi_ref = _reference_heading(gx, gy, p, jx, jy, gh, outside, opt.eps_rho, opt.blend)
     tau = opt.tau
     v_self = np.empty((n, 3))
     v_self[:, 0] = u * ch
@@ -495,31 +504,41 @@ def nf_controls(
     v_self[:, 2] = w
     v_self *= tau
     vt = vel * tau
-    goals2 = np.concatenate((goals, goals))
-    jx2, jy2 = np.concatenate((jx, jx)), np.concatenate((jy, jy))
+    # rows [0, n): the current state; [n, 2n): +tau; [2n, 3n): -tau
+    sp = np.empty((3, n, 3))
+    sp[0] = pos
+    np.add(pos, v_self, out=sp[1])
+    np.subtract(pos, v_self, out=sp[2])
+    g3 = np.empty((3, n, 3))
+    g3[0] = g
+    G3 = np.empty((3, n))
+    G3[0] = G
     if dense:
-        sp3 = np.empty((2, n, 3))
-        np.add(pos, v_self, out=sp3[0])
-        np.subtract(pos, v_self, out=sp3[1])
-        np3 = np.empty((2, n, 3))
-        np.add(pos, vt, out=np3[0])
-        np.subtract(pos, vt, out=np3[1])
-        _, g2, _, G2, _, _ = _evaluate_dense(sp3, np3, goals, jx, jy, radii, params, geom)
-        sp = sp3.reshape(2 * n, 3)
-        g2 = g2.reshape(2 * n, 3)
-        G2 = G2.reshape(2 * n)
+        npos = np.empty((2, n, 3))
+        np.add(pos, vt, out=npos[0])
+        np.subtract(pos, vt, out=npos[1])
+        _, g3[1:], _, G3[1:], _, _ = _evaluate_dense(sp[1:], npos, goals, jx, jy, radii, params, geom)
     else:
-        sp = np.concatenate((pos + v_self, pos - v_self))
+        sp2 = sp[1:].reshape(2 * n, 3)
         npos = np.concatenate((pos + vt, pos - vt))
         pr2 = pr.doubled() if m else _Pairs(np.zeros((0, 2), dtype=np.int64), radii, params, 2 * n)
-        _, g2, _, _, G2 = _evaluate(sp, npos, goals2, jx2, jy2, np.concatenate((radii, radii)), params, pr2, need_pairs=False)
-    e2x, e2y, _ = (sp - goals2).T
-    out2 = None
+        _, g2, _, _, G2 = _evaluate(
+            sp2, npos, np.concatenate((goals, goals)), np.concatenate((jx, jx)), np.concatenate((jy, jy)),
+            np.concatenate((radii, radii)), params, pr2, need_pairs=False,
+        )
+        g3[1:] = g2.reshape(2, n, 3)
+        G3[1:] = G2.reshape(2, n)
+    e3 = sp - goals
+    e3x, e3y = e3[..., 0].ravel(), e3[..., 1].ravel()
+    jx3, jy3 = np.tile(jx, 3), np.tile(jy, 3)
+    out3 = None
     if outside is not None:
-        out2 = _forward_mask(e2x * e2x + e2y * e2y, G2, np.concatenate((cr, cr)), cc + bb, opt.forward_fallback)
-    p2 = e2x * jx2 + e2y * jy2
-    ref2 = _reference_heading(g2[:, 0], g2[:, 1], p2, jx2, jy2, np.concatenate((gh, gh)), out2, opt.eps_rho, opt.blend)
-    rp, rm = ref2[:n], ref2[n:]
+        out3 = _forward_mask(e3x * e3x + e3y * e3y, G3.ravel(), np.tile(cr, 3), cc + bb, opt.forward_fallback)
+    ref3 = _reference_heading(
+        g3[..., 0].ravel(), g3[..., 1].ravel(), e3x * jx3 + e3y * jy3, jx3, jy3, np.tile(gh, 3), out3, opt.eps_rho,
+        opt.blend,
+    )
+    phi_ref, rp, rm = ref3[:n], ref3[n : 2 * n], ref3[2 * n :]
     ref_dot = wrap_angle(rp - rm) * (0.5 / tau)
     jump = np.abs(ref_dot) > (0.25 * np.pi / tau)  # |difference| > pi/2: a jump, not a rate
     if jump.any():
@@ -560,7 +579,8 @@ def nf_controls(
             if pr is None:
                 pr = _Pairs(neighbour_pairs(pos, params.sensing_radius), radii, params, n)
             u, w, omega, omega_capped = _escape(
-                col, pos, heading, pr, radii, params, ud, np.broadcast_to(np.asarray(can_reverse, dtype=bool), (n,)), a_c, a_d, wcap, u, w, omega, omega_capped
+                col, pos, heading, pr, radii, params, ud, np.broadcast_to(np.asarray(can_reverse, dtype=bool), (n,)),
+                a_c, a_d, wcap, u, w, omega, omega_capped,
             )
 
     return NFControls(
@@ -753,7 +773,9 @@ class NFStats:
     def rates(self) -> dict[str, float]:
         """Each count divided by ``agent_steps``."""
         n = max(self.agent_steps, 1)
-        keys = ("case2", "u_capped", "omega_capped", "reversing", "reverse_clipped", "limit_clipped", "collided", "phi_rise")
+        keys = (
+            "case2", "u_capped", "omega_capped", "reversing", "reverse_clipped", "limit_clipped", "collided", "phi_rise",
+        )
         return {k: getattr(self, k) / n for k in keys}
 
 
@@ -826,6 +848,7 @@ class NFPolicy:
         self._rev = lim.u_min < 0
         self._c = float(frame.length_to(scenario.target_radius))
         self._prev_phi = np.full(n, np.nan)
+        self._lim_cache = None
         self.stats = NFStats(
             per_aircraft_phi_rise=np.zeros(n, dtype=np.int64), per_aircraft_reversing=np.zeros(n, dtype=np.int64)
         )
@@ -874,12 +897,21 @@ class NFPolicy:
         u = fr.speed_from(res.u)
         w = fr.vspeed_from(res.w)
         om = fr.rate_from(res.omega)
-        lim = scenario.limits.subset(act)
+        lim = self._limits_of(scenario, act)
         uc, wc, oc = clip_controls(u, w, om, lim)
         out[act, 0], out[act, 1], out[act, 2] = uc, wc, oc
         if record:
             self._record(res, act, pos, goals, u, w, om, uc, wc, oc, lim)
         return out
+
+    def _limits_of(self, scenario: Scenario, act: np.ndarray) -> AircraftLimits:
+        """The limits of the active slots ``act`` (cached for the last active set)."""
+        if act.size == scenario.n_aircraft:
+            return scenario.limits
+        key = act.tobytes()
+        if self._lim_cache is None or self._lim_cache[0] != key:
+            self._lim_cache = (key, scenario.limits.subset(act))
+        return self._lim_cache[1]
 
     def _record(self, res: NFControls, act, pos, goals, u, w, om, uc, wc, oc, lim: AircraftLimits) -> None:
         st = self.stats
@@ -914,7 +946,7 @@ class NFPolicy:
         actions = np.zeros((traffic.n, 3), dtype=np.float32)
         act = np.flatnonzero(np.asarray(traffic.active, dtype=bool))
         if act.size:
-            actions[act] = controls_to_actions(ctrl[act, 0], ctrl[act, 1], ctrl[act, 2], scenario.limits.subset(act))
+            actions[act] = controls_to_actions(ctrl[act, 0], ctrl[act, 1], ctrl[act, 2], self._limits_of(scenario, act))
         return actions_dict(env, actions)
 
 

@@ -125,7 +125,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 100, 1000])
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
-    print(f"{'N':>6} {'nbrs/ac':>8} {'potential ms':>13} {'nf_controls ms':>15} {'policy ms':>10} {'target ms':>10} {'ok':>4}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"# numpy {np.__version__}, {os.cpu_count()} CPUs, load average {load:.2f}; best of 3 runs")
+    print(f"{'N':>6} {'nbrs/ac':>8} {'potential ms':>13} {'nf_controls ms':>15} {'policy ms':>10} "
+          f"{'target ms':>10} {'ok':>4}")
     for n in args.sizes:
         r = bench(n, rng, args.quick)
         tgt = r["target"]

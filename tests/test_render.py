@@ -102,7 +102,7 @@ def test_loss_of_separation_is_highlighted_red():
 def test_inactive_aircraft_are_greyed_and_frames_still_render():
     env = nfair_env.parallel_env(scenario="head_on_atc", render_mode="rgb_array")
     env.reset(seed=0)
-    for _ in range(600):  # straight at each other: they collide and finish
+    for _ in range(800):  # straight past each other (LoS) to their goals: both arrive and finish
         if not env.agents:
             break
         env.step({a: np.zeros(3) for a in env.agents})
@@ -204,7 +204,7 @@ def test_plot_episode_writes_three_pngs(tmp_path, scenario):
 def test_plot_episode_into_directory_with_finished_aircraft(tmp_path):
     env = nfair_env.parallel_env(scenario="head_on_atc", render_mode="rgb_array")
     env.reset(seed=0)
-    for _ in range(600):  # fly straight until they collide
+    for _ in range(800):  # fly straight until both arrive
         if not env.agents:
             break
         env.step({a: np.zeros(3) for a in env.agents})

@@ -47,7 +47,7 @@ ATC: dict[str, Any] = dict(
     lookahead=300.0,
     dt=1.0,
     target_radius=2.5 * NM,
-    arrival_radius=1.0 * NM,
+    arrival_radius=2.5 * NM,  # = target_radius: arrival is entering the target sphere
     arrival_heading_tol=15 * DEG,
     sensing_radius=40 * NM,
     units="si",

@@ -21,11 +21,22 @@ def _frame(units: str) -> tuple[float, float, Workspace, int]:
     raise ValueError(f"units must be 'normalised' or 'si', got {units!r}")
 
 
+#: Relative offset that breaks the exact mirror symmetry of the encounters. A perfectly
+#: symmetric encounter sits on a saddle of any potential field (the NF deadlocks there,
+#: NF_SPEC §5); real encounters are never exact. NF_SPEC's own head-on test uses 1%.
+SYMMETRY_BREAK = 0.01
+
+
 def head_on(rng: np.random.Generator | None = None, units: str = "normalised", **overrides: Any) -> Scenario:
-    """Two aircraft on the same track and altitude, flying at each other to swap places."""
+    """Two aircraft at the same altitude flying at each other to swap places.
+
+    Aircraft 1's start and goal are offset laterally by SYMMETRY_BREAK of the half-distance
+    (0.006 in the normalised frame, 0.4 NM in ATC units): still a head-on conflict.
+    """
     half, z, ws, steps = _frame(units)
-    start = np.array([[-half, 0.0, z], [half, 0.0, z]])
-    goal = start[::-1].copy()
+    off = SYMMETRY_BREAK * half
+    start = np.array([[-half, 0.0, z], [half, off, z]])
+    goal = np.array([[half, 0.0, z], [-half, off, z]])
     name = "head_on" if units == "normalised" else "head_on_atc"
     return build_scenario(name, start, goal, units, ws, overrides.pop("max_steps", steps), **overrides)
 
@@ -33,14 +44,19 @@ def head_on(rng: np.random.Generator | None = None, units: str = "normalised", *
 def crossing(
     rng: np.random.Generator | None = None, units: str = "normalised", angle_deg: float = 90.0, **overrides: Any
 ) -> Scenario:
-    """Two aircraft at the same altitude whose straight paths cross at the origin at the same time."""
+    """Two aircraft at the same altitude whose straight paths cross at the origin.
+
+    Aircraft 1 starts SYMMETRY_BREAK of the half-distance farther out, so it reaches the
+    crossing point slightly later (still a conflict: the gap at the crossing is far below
+    the separation minimum).
+    """
     half, z, ws, steps = _frame(units)
     if not 0 < angle_deg < 180:
         raise ValueError(f"angle_deg must be in (0, 180), got {angle_deg!r}")
     a = np.deg2rad(angle_deg)
     d1 = np.array([1.0, 0.0])
     d2 = np.array([np.cos(a), np.sin(a)])
-    start = np.array([[*(-half * d1), z], [*(-half * d2), z]])
+    start = np.array([[*(-half * d1), z], [*(-half * (1 + SYMMETRY_BREAK) * d2), z]])
     goal = np.array([[*(half * d1), z], [*(half * d2), z]])
     name = "crossing" if units == "normalised" else "crossing_atc"
     return build_scenario(name, start, goal, units, ws, overrides.pop("max_steps", steps), **overrides)
