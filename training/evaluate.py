@@ -55,6 +55,16 @@ def make_policy(spec: str):
     raise ValueError(f"--policy must be 'nf', 'nf-forward', 'direct' or a path to a saved model .zip, got {spec!r}")
 
 
+#: Env settings that are part of a learned policy's interface (decision rate, observation).
+POLICY_ENV_KEYS = ("substeps", "n_neighbours", "sensing_radius", "obs_clip")
+
+
+def policy_env_kwargs(policy) -> dict[str, Any]:
+    """The env settings a saved model was trained with and must be evaluated with."""
+    meta = getattr(policy, "meta", None) or {}
+    return {k: v for k, v in (meta.get("env_kwargs") or {}).items() if k in POLICY_ENV_KEYS}
+
+
 def run_episode(env, policy, seed: int) -> dict[str, Any]:
     """Run one seeded episode to its end (the env truncates, so this terminates).
 
@@ -124,7 +134,8 @@ def evaluate(
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
     policy = make_policy(policy_spec)
-    env = nfair_env.parallel_env(scenario=scenario, **(env_kwargs or {}), **(scenario_options or {}))
+    env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
+    env = nfair_env.parallel_env(scenario=scenario, **env_kwargs, **(scenario_options or {}))
     seeds = range(seed, seed + episodes)
     if progress:
         from tqdm.auto import tqdm
@@ -160,6 +171,7 @@ def evaluate_suite(
 
     entries = get_suite(suite)
     policy = make_policy(policy_spec)
+    env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
     eps: list[dict[str, Any]] = []
     jobs = [(e, s) for e in entries for s in e.seeds[: max_episodes or None]]
     it = jobs
@@ -171,7 +183,7 @@ def evaluate_suite(
     for entry, seed in it:
         key = id(entry)
         if key not in envs:
-            envs[key] = nfair_env.parallel_env(scenario=entry.scenario, **{**entry.env_kwargs, **(env_kwargs or {})},
+            envs[key] = nfair_env.parallel_env(scenario=entry.scenario, **{**entry.env_kwargs, **env_kwargs},
                                                **entry.scenario_options)
         ep = run_episode(envs[key], policy, seed)
         ep["scenario"] = entry.scenario

@@ -540,6 +540,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help=f"integration substeps per decision (default {DEFAULT_ENV_KWARGS['substeps']})")
     parser.add_argument("--n-aircraft", type=int, default=None, help="aircraft per copy (scenarios that accept it)")
     parser.add_argument("--max-steps", type=int, default=None, help="env steps before truncation")
+    parser.add_argument("--reward-weights", default=None,
+                        help='reward weights as JSON, e.g. \'{"los": -5}\' (names: nfair_env.rewards)')
     parser.add_argument("--eval-every", type=int, default=20_000, help="timesteps between evaluations (0 = off)")
     parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
     parser.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps between checkpoints (0 = off)")
@@ -564,6 +566,14 @@ def run_train(args: argparse.Namespace) -> int:
         env_kwargs["n_aircraft"] = args.n_aircraft
     if args.max_steps is not None:
         env_kwargs["max_steps"] = args.max_steps
+    if args.reward_weights:
+        try:
+            weights = json.loads(args.reward_weights)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--reward-weights must be a JSON object: {exc}") from None
+        if not isinstance(weights, dict):
+            raise ValueError("--reward-weights must be a JSON object, e.g. '{\"los\": -5}'")
+        env_kwargs["reward_weights"] = weights
     res = train(
         algo=args.algo, residual=args.residual, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed,
         out_dir=args.out, n_envs=args.n_envs, env_kwargs=env_kwargs, eval_every=args.eval_every,
