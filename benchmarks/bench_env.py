@@ -1,7 +1,11 @@
-"""Env throughput through the PettingZoo parallel API with random actions.
+"""Env throughput with random actions: agent-steps/s for N = 5, 20, 100 aircraft.
 
-Prints agent-steps/s for N = 5, 20, 100 aircraft ("random" scenario in the normalised frame,
-or "circle" when the random draw is too dense) and for the vectorised ``step_slots`` path.
+Three ways of stepping, all on ``circle_atc`` (N aircraft on a 40 NM circle), substeps 1:
+
+* ``parallel+sample``: the PettingZoo parallel API with ``action_space(a).sample()`` per agent
+  (what the README's loop does; Gymnasium's Box.sample costs ~20 us per call),
+* ``parallel``: the PettingZoo parallel API with random actions drawn by numpy up front,
+* ``step_slots``: the env's vectorised array step (what the SB3 adapter uses).
 
     python benchmarks/bench_env.py [--quick]
 """
@@ -16,37 +20,44 @@ import numpy as np
 import nfair_env
 
 
-def run(scenario: str, n: int, steps: int, vector: bool, seed: int = 0) -> tuple[float, int]:
-    env = nfair_env.parallel_env(scenario=scenario, n_aircraft=n, max_steps=10**9)
+def run(n: int, steps: int, mode: str, seed: int = 0) -> float:
+    """Agent-steps per second over ``steps`` env steps (resetting when an episode ends)."""
+    env = nfair_env.parallel_env(scenario="circle_atc", n_aircraft=n)
     env.reset(seed=seed)
     rng = np.random.default_rng(seed)
     space = env.action_space(env.possible_agents[0])
+    pre = rng.uniform(-1, 1, (steps, n, 3)).astype(np.float32)
+    names = env.possible_agents
     agent_steps = 0
     t0 = time.perf_counter()
-    for _ in range(steps):
+    for k in range(steps):
         if not env.agents:
             env.reset()
-        if vector:
-            env.step_slots(rng.uniform(-1, 1, (n, 3)))
+        if mode == "step_slots":
             agent_steps += len(env.agents)
+            env.step_slots(pre[k])
+        elif mode == "parallel":
+            acts = {a: pre[k, int(a[9:])] for a in env.agents}
+            env.step(acts)
+            agent_steps += len(acts)
         else:
-            actions = {a: space.sample() for a in env.agents}
-            env.step(actions)
-            agent_steps += len(actions)
-    dt = time.perf_counter() - t0
-    return agent_steps / dt, agent_steps
+            acts = {a: space.sample() for a in env.agents}
+            env.step(acts)
+            agent_steps += len(acts)
+    del names
+    return agent_steps / (time.perf_counter() - t0)
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--quick", action="store_true", help="fewer steps")
     args = p.parse_args()
-    steps = 500 if args.quick else 3000
-    print(f"{'scenario':<10} {'N':>5} {'API':<12} {'agent-steps/s':>14} {'env-steps/s':>12}")
+    steps = 600 if args.quick else 4000
+    modes = ("parallel+sample", "parallel", "step_slots")
+    print(f"{'N':>5} " + " ".join(f"{m:>16}" for m in modes) + "   (agent-steps/s, circle_atc, best of 3)")
     for n in (5, 20, 100):
-        for vector in (False, True):
-            rate, _ = run("circle", n, steps, vector)
-            print(f"{'circle':<10} {n:>5} {'step_slots' if vector else 'parallel':<12} {rate:>14,.0f} {rate / n:>12,.0f}")
+        rates = [max(run(n, steps if n < 100 else steps // 4, m, seed=s) for s in range(3)) for m in modes]
+        print(f"{n:>5} " + " ".join(f"{r:>16,.0f}" for r in rates))
 
 
 if __name__ == "__main__":

@@ -400,3 +400,14 @@ def test_nf_residual_hook_with_case2_filter():
     env = venv.envs[0]
     hook._override[0] = np.ones(venv.n_aircraft, bool)
     np.testing.assert_allclose(hook.transform(0, env, np.ones((venv.n_aircraft, 3))), hook._ref[0])
+
+
+def test_suite_seeds_are_held_out_from_training_seeds():
+    from training import suites
+    from training.vec_env import HELD_OUT_MAX, HELD_OUT_MIN, NfairVecEnv
+
+    suites._check_disjoint()
+    venv = NfairVecEnv("random", n_envs=2, env_kwargs={"n_aircraft": 2}, seed=3)
+    draws = [venv._next_seed(k) for k in range(2) for _ in range(3000)]  # bounded
+    assert not any(HELD_OUT_MIN <= s < HELD_OUT_MAX for s in draws)
+    venv.close()

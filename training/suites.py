@@ -1,7 +1,7 @@
 """Named evaluation suites: scenarios with fixed, held-out seeds.
 
-Training never uses these seeds: ``nfair train`` draws its episodes from the PPO/SAC seed's
-own sequence (seeds below 10,000), and every suite evaluates on seeds >= 10,000.
+Training never uses these seeds: every suite's seeds lie in [10,000, 2**20)
+(``training.vec_env.HELD_OUT_MIN/MAX``), a band that ``nfair train``'s reset seeds skip.
 """
 
 from __future__ import annotations
@@ -31,6 +31,15 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
     # the paper's frame: random 5-aircraft batches like NF_SPEC §9
     "paper-random5": (SuiteEntry("random", tuple(range(10000, 10020)), {"n_aircraft": 5}),),
 }
+
+
+def _check_disjoint() -> None:
+    from .vec_env import HELD_OUT_MAX, HELD_OUT_MIN
+
+    for name, entries in SUITES.items():
+        for e in entries:
+            if not all(HELD_OUT_MIN <= s < HELD_OUT_MAX for s in e.seeds):
+                raise AssertionError(f"suite {name}: seeds must lie in [{HELD_OUT_MIN}, {HELD_OUT_MAX})")
 
 
 def get_suite(name: str) -> tuple[SuiteEntry, ...]:

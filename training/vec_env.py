@@ -52,6 +52,11 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvO
 ActionTransform = Callable[[Any, np.ndarray], np.ndarray]
 
 
+#: Evaluation suites' held-out seeds lie in [HELD_OUT_MIN, HELD_OUT_MAX) (``training.suites``);
+#: training reset seeds are drawn from [0, 2**31) and redrawn if they fall in that band.
+HELD_OUT_MIN = 10_000
+HELD_OUT_MAX = 2**20
+
 class SlotHook:
     """Per-copy hook into :class:`NfairVecEnv` (no-op defaults; see :mod:`training.residual`).
 
@@ -168,7 +173,11 @@ class NfairVecEnv(VecEnv):
     def _next_seed(self, k: int) -> int:
         if self._rngs is None:
             self.seed(None)
-        return int(self._rngs[k].integers(0, 2**31 - 1))
+        for _ in range(1000):  # bounded; P(in band) = 2**20 / 2**31 per draw
+            s = int(self._rngs[k].integers(0, 2**31 - 1))
+            if not HELD_OUT_MIN <= s < HELD_OUT_MAX:
+                return s
+        raise RuntimeError("could not draw a training seed outside the held-out band")
 
     def _reset_copy(self, k: int) -> np.ndarray:
         env = self.envs[k]
