@@ -225,7 +225,7 @@ def _max_net_turn(heading_unwrapped: np.ndarray, mask: np.ndarray) -> float:
 def reproduce_paper(out_dir: str | Path, max_steps: int = 10000, laws: tuple[str, ...] = LAWS) -> list[dict[str, Any]]:
     """Run both laws on paper5, write figures and ``claims.json``; returns the claim rows."""
     from nfair_env.render import plot_episode
-    from training.io_utils import write_json_atomic
+    from nfair_env.fileio import write_json_atomic
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

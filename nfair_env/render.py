@@ -41,7 +41,6 @@ from __future__ import annotations
 
 import math
 import os
-import uuid
 import weakref
 from dataclasses import dataclass
 from pathlib import Path
@@ -526,18 +525,11 @@ def _output_paths(path: str | os.PathLike, suffixes: tuple[str, ...], default_st
 
 def _save_atomic(fig: Figure, path: Path, dpi: float) -> Path:
     """Write ``fig`` as a PNG at ``path`` via a temporary file in the same folder + os.replace."""
+    from .fileio import atomic_path
+
     FigureCanvasAgg(fig)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex}.tmp")
-    try:
-        with open(tmp, "xb") as fh:  # honours the umask, unlike mkstemp's 0600
-            fig.savefig(fh, format="png", dpi=dpi)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=dpi)
     return path
 
 

@@ -1,6 +1,5 @@
 import json
 
-import pytest
 
 from training.cli import main
 

@@ -15,7 +15,7 @@ from typing import Any, Iterable
 
 import numpy as np
 
-from .io_utils import write_json_atomic
+from nfair_env.fileio import write_json_atomic
 
 #: Scalar metrics shown in tables and scoreboards, with a short label and whether higher is better.
 TABLE_METRICS: list[tuple[str, str]] = [

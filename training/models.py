@@ -18,11 +18,12 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from nfair_env.fileio import atomic_path, json_default, write_text_atomic
 
 from .residual import compose_actions, make_reference_policy, override_mask, reference_actions
 
@@ -46,22 +47,6 @@ def sidecar_path(zip_path: str | os.PathLike) -> Path:
     return p.with_suffix(".json")
 
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def save_model(model: Any, zip_path: str | os.PathLike, meta: dict[str, Any]) -> Path:
     """Save ``model`` to ``zip_path`` and its sidecar, both atomically.
 
@@ -70,32 +55,11 @@ def save_model(model: Any, zip_path: str | os.PathLike, meta: dict[str, Any]) ->
     zip_path = Path(zip_path)
     if zip_path.suffix != ".zip":
         zip_path = zip_path.with_name(zip_path.name + ".zip")
-    zip_path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=zip_path.parent, prefix=f".{zip_path.stem}.", suffix=".tmp.zip")
-    os.close(fd)
-    try:
-        model.save(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, zip_path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_path(zip_path, suffix=".tmp.zip") as tmp:
+        model.save(str(tmp))
     meta = {**meta, "format": SIDECAR_FORMAT, "num_timesteps": int(model.num_timesteps)}
-    _atomic_write_text(sidecar_path(zip_path), json.dumps(meta, indent=2, sort_keys=True, default=_json_default))
+    write_text_atomic(sidecar_path(zip_path), json.dumps(meta, indent=2, sort_keys=True, default=json_default))
     return zip_path
-
-
-def _json_default(o: Any):
-    if isinstance(o, (np.integer,)):
-        return int(o)
-    if isinstance(o, (np.floating,)):
-        return float(o)
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (tuple, set)):
-        return list(o)
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
 
 
 def read_sidecar(zip_path: str | os.PathLike) -> dict[str, Any]:

@@ -7,13 +7,11 @@ episodes). Writes ``OUT/scoreboard.md`` and ``OUT/scoreboard.png`` atomically.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 from .evaluate import TABLE_METRICS, format_table
-from .io_utils import write_text_atomic
+from nfair_env.fileio import atomic_path, write_text_atomic
 
 PLOT_METRICS = [("mean_path_efficiency", "path efficiency"), ("min_separation", "min normalised separation"),
                 ("los_count", "LoS events / episode"), ("arrival_rate", "arrival rate")]
@@ -76,13 +74,9 @@ def plot_scoreboard(results: list[dict[str, Any]], path: str | Path) -> Path:
                color=[f"C{i % 10}" for i in xs])
         ax.set_xticks(list(xs), labels, fontsize=7, rotation=30, ha="right")
         ax.set_title(title, fontsize=9)
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=p.parent, suffix=".png")
-    os.close(fd)
-    fig.savefig(tmp, dpi=110)
-    os.replace(tmp, p)
-    return p
+    with atomic_path(path, suffix=".png") as tmp:
+        fig.savefig(tmp, dpi=110)
+    return Path(path)
 
 
 def scoreboard(paths: list[str | Path], out_dir: str | Path, baseline: str = "nf") -> str:

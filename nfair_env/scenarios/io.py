@@ -96,7 +96,6 @@ def load_scenario(path: str | os.PathLike) -> Scenario:
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike) -> None:
     """Write ``scenario`` as JSON atomically (temp file + rename)."""
-    p = Path(path)
-    tmp = p.with_suffix(p.suffix + ".tmp")
-    tmp.write_text(json.dumps(scenario.to_dict(), indent=1))
-    os.replace(tmp, p)
+    from ..fileio import write_json_atomic
+
+    write_json_atomic(path, scenario.to_dict())
