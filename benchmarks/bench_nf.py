@@ -135,6 +135,34 @@ def main(argv: list[str] | None = None) -> None:
         ok = "" if tgt is None else ("yes" if r["core"] <= tgt else "NO")
         print(f"{r['n']:>6} {r['neighbours']:>8.2f} {r['pot']:>13.3f} {r['core']:>15.3f} {r['policy']:>10.3f} "
               f"{'' if tgt is None else f'{tgt:.1f}':>10} {ok:>4}")
+    print()
+    print(f"{'paper5 episode':<16} {'steps':>6} {'wall s':>8} {'NF ms/step':>11} {'env ms/step':>12}")
+    for law in ("faithful", "forward"):
+        e = paper5_episode(law)
+        print(f"{law:<16} {e['steps']:>6} {e['wall']:>8.2f} {e['nf_ms']:>11.3f} {e['env_ms']:>12.3f}")
+
+
+def paper5_episode(law: str) -> dict:
+    """Wall time of one whole paper5 episode with the NF policy (env + policy), and its split."""
+    import nfair_env
+
+    env = nfair_env.parallel_env(scenario="paper5")
+    pol = NFPolicy(options=NFOptions(law=law))
+    env.reset(seed=0)
+    pol.reset(env)
+    t_nf = t_env = 0.0
+    steps = 0
+    t0 = time.perf_counter()
+    while env.agents and steps < 20000:  # bounded (the env truncates at 10000)
+        a = time.perf_counter()
+        act = pol.act(env)
+        b = time.perf_counter()
+        env.step(act)
+        t_env += time.perf_counter() - b
+        t_nf += b - a
+        steps += 1
+    wall = time.perf_counter() - t0
+    return {"steps": steps, "wall": wall, "nf_ms": 1e3 * t_nf / steps, "env_ms": 1e3 * t_env / steps}
 
 
 if __name__ == "__main__":

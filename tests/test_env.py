@@ -202,3 +202,32 @@ def test_large_n_uses_sparse_paths_and_agrees_with_dense():
         s[np.diag_indices(len(idx))] = np.inf
         best = min(best, s.min())
     assert env.episode_metrics().min_separation == pytest.approx(min(best, 10.0))
+
+
+@pytest.mark.parametrize("name", ["random", "random_atc"])
+def test_limits_hold_for_thousands_of_random_steps(name):
+    """3000 env steps of random (and extreme) actions: every applied control within limits, no NaN."""
+    from nfair_env.dynamics import flight_path_angle
+
+    env = nfair_env.parallel_env(scenario=name, n_aircraft=6)
+    env.reset(seed=5)
+    rng = np.random.default_rng(5)
+    lim = env.scenario.limits
+    checked = 0
+    for t in range(3000):  # bounded
+        if not env.agents:
+            assert env.episode_metrics().limit_violations == 0
+            env.reset()
+            lim = env.scenario.limits
+        acts = {a: rng.uniform(-1.5, 1.5, 3).astype(np.float32) for a in env.agents}
+        idx = np.array([env.agent_index(a) for a in acts])
+        env.step(acts)
+        st = env.traffic
+        u, w, om = st.u[idx], st.w[idx], st.omega[idx]
+        assert np.all(np.isfinite(st.pos)) and np.all(np.isfinite(st.heading))
+        assert np.all((u >= lim.u_min[idx]) & (u <= lim.u_max[idx]))
+        assert np.all(np.abs(om) <= lim.omega_max[idx])
+        alpha = flight_path_angle(u, w)
+        assert np.all(alpha <= lim.climb_limit[idx] + 1e-12) and np.all(alpha >= lim.descent_limit[idx] - 1e-12)
+        checked += idx.size
+    assert checked > 3000

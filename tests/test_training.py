@@ -378,9 +378,12 @@ def test_cli_helpers(tmp_path, capsys):
     parser = add_train_arguments(argparse.ArgumentParser())
     args = parser.parse_args(["--algo", "ppo", "--scenario", "random_atc", "--timesteps", "80", "--seed", "1",
                               "--out", str(tmp_path / "cli"), "--n-envs", "1", "--substeps", "10",
-                              "--eval-every", "0", "--checkpoint-every", "0", "--no-tensorboard", "--no-progress"])
+                              "--eval-every", "0", "--checkpoint-every", "0", "--no-tensorboard", "--no-progress",
+                              "--final-episodes", "1"])
     assert run_train(args) == 0
-    assert "trained" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "trained" in out and "| nf |" in out and "| direct |" in out
+    assert (tmp_path / "cli" / "scoreboard.md").exists() and (tmp_path / "cli" / "final" / "model" / "results.json").exists()
     meta = read_sidecar(tmp_path / "cli" / "model.zip")
     assert meta["env_kwargs"] == {"substeps": 10} and meta["seed"] == 1 and meta["num_timesteps"] >= 80
 

@@ -540,6 +540,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help=f"integration substeps per decision (default {DEFAULT_ENV_KWARGS['substeps']})")
     parser.add_argument("--n-aircraft", type=int, default=None, help="aircraft per copy (scenarios that accept it)")
     parser.add_argument("--max-steps", type=int, default=None, help="env steps before truncation")
+    parser.add_argument("--final-episodes", type=int, default=10,
+                        help="at the end, score model vs NF vs direct on this many held-out seeds (0 = off)")
     parser.add_argument("--reward-weights", default=None,
                         help='reward weights as JSON, e.g. \'{"los": -5}\' (names: nfair_env.rewards)')
     parser.add_argument("--eval-every", type=int, default=20_000, help="timesteps between evaluations (0 = off)")
@@ -591,4 +593,21 @@ def run_train(args: argparse.Namespace) -> int:
     if res.evaluations:
         last = res.evaluations[-1]
         print("eval:", json.dumps({"policy": last["policy"], "reference": last["reference"]}, indent=1))
+    if args.final_episodes:
+        print(final_scoreboard(res.model_path, args.scenario, args.out, args.final_episodes,
+                               {"n_aircraft": args.n_aircraft} if args.n_aircraft is not None else {}))
     return 0
+
+
+def final_scoreboard(model_path, scenario, out_dir, episodes: int, scenario_options: dict, seed: int = 10_000) -> str:
+    """Score the trained model, NF and direct-to-goal on ``episodes`` held-out seeds (from 10,000)
+    of the training scenario; writes OUT/final/<policy>/results.json and OUT/scoreboard.{md,png}."""
+    from .evaluate import evaluate
+    from .scoreboard import scoreboard
+
+    out = Path(out_dir)
+    paths = []
+    for name, spec in (("model", str(model_path)), ("nf", "nf"), ("direct", "direct")):
+        evaluate(spec, scenario, episodes, seed, out / "final" / name, scenario_options, progress=False)
+        paths.append(out / "final" / name / "results.json")
+    return scoreboard(paths, out, baseline="nf")
