@@ -196,15 +196,7 @@ class NfairParallelEnv(ParallelEnv):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         live = self.agents
         if len(actions) != len(live) or any(a not in actions for a in live):
-            extra = sorted(set(actions) - set(live))
-            missing = sorted(set(live) - set(actions))
-            finished = [a for a in extra if a in self._index]
-            raise ValueError(
-                "actions must have exactly one entry per live agent in env.agents; "
-                + (f"missing {missing}; " if missing else "")
-                + (f"finished agents {finished}; " if finished else "")
-                + (f"unknown agents {[a for a in extra if a not in self._index]}" if len(extra) > len(finished) else "")
-            )
+            raise ValueError(self._key_error(actions, live))
         arr = np.zeros((self.n_slots, 3))
         idx = [self._index[a] for a in live]
         try:
@@ -228,6 +220,16 @@ class NfairParallelEnv(ParallelEnv):
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
+
+    def _key_error(self, actions: dict, live: list[str]) -> str:
+        """Message for an action dict whose keys are not exactly ``live``."""
+        extra = sorted(set(actions) - set(live), key=str)
+        parts = [f"missing {sorted(set(live) - set(actions))}"] if set(live) - set(actions) else []
+        finished = [a for a in extra if a in self._index]
+        unknown = [a for a in extra if a not in self._index]
+        parts += [f"finished agents {finished}"] if finished else []
+        parts += [f"unknown agents {unknown}"] if unknown else []
+        return "actions must have exactly one entry per live agent in env.agents: " + "; ".join(parts)
 
     def step_slots(self, actions: np.ndarray):
         """Vectorised step over all slots (for adapters and benchmarks).
