@@ -18,6 +18,7 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
     "control_effort": -0.05,
     "time": -0.01,
     "left_workspace": -100.0,
+    "detour": 0.0,
 }
 
 

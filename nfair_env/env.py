@@ -286,7 +286,9 @@ class NfairParallelEnv(ParallelEnv):
             st.time += dt
             g = st.goal - st.pos
             d_now = np.sqrt(np.einsum("ij,ij->i", g, g))
-            rw.add("progress", (self._dist - d_now) * inv_step * ffly)
+            closed = (self._dist - d_now) * inv_step
+            rw.add("progress", closed * ffly)
+            rw.add("detour", (speed3 * inv_step - closed) * ffly)
             self._dist = d_now
             rw.add("time", ffly)
             rw.add("control_effort", effort * ffly)

@@ -13,6 +13,10 @@ arrival            1 on the substep it arrives (its episode ends), (+50)
 control_effort     (|omega|/omega_max + |alpha|/alpha_limit + |u - u_d|/(u_max - u_min)) / 3, (-0.05)
 time               1 per substep flown, (-0.01)
 left_workspace     1 on the substep it leaves the workspace (its episode ends), (-100)
+detour             (3D length flown - distance to goal closed) / (u_d * dt) >= 0: zero when
+                   flying straight at the goal; summed over an episode it is
+                   (flown length - straight distance) / (u_d dt), the shortfall of path
+                   efficiency. Off by default (0); a path-efficiency-aligned shaping term
 =================  ==========================================================================
 
 Weights come from ``EnvConfig.reward_weights`` (defaults in

@@ -162,6 +162,19 @@ def test_substeps_equal_repeated_single_steps():
     assert a.episode_metrics().steps == 4
 
 
+def test_detour_reward_zero_straight_positive_when_turning():
+    w = {k: 0.0 for k in ("progress", "time", "control_effort")} | {"detour": -1.0}
+    env = nfair_env.parallel_env(scenario=two_aircraft(goal_dist=0.5), reward_weights=w)
+    env.reset(seed=0)
+    _, rew, *_ = env.step(zero(env))
+    assert rew["aircraft_0"] == pytest.approx(0.0, abs=1e-9)
+    total = 0.0
+    for _ in range(20):  # bounded: a hard turn away from the goal
+        _, rew, *_ = env.step({a: np.array([0, 0, 1], np.float32) for a in env.agents})
+        total += rew["aircraft_0"]
+    assert total < -1.0
+
+
 def test_progress_reward_is_one_per_substep_straight_at_goal():
     env = nfair_env.parallel_env(scenario=two_aircraft(goal_dist=0.5), reward_weights={"time": 0.0, "control_effort": 0.0})
     env.reset(seed=0)
