@@ -5,6 +5,7 @@
     nfair reproduce paper --out DIR
     nfair train --algo ppo|sac [--residual] --scenario NAME --timesteps T --seed S --out DIR [--resume]
     nfair scoreboard RESULTS.json ... --out DIR [--baseline nf]
+    nfair select RUN_DIR --suite atc5-val
     nfair scenarios
 """
 
@@ -83,6 +84,18 @@ def cmd_scoreboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_select(args: argparse.Namespace) -> int:
+    from .select import select_best
+
+    out = select_best(args.run, args.suite)
+    print(f"| model | path eff | LoS | collisions | arrival |\n|---|---|---|---|---|")
+    for r in [{"model": "nf (reference)", **out["nf"]}, *out["candidates"]]:
+        print(f"| {r['model']} | {r['mean_path_efficiency']:.4f} | {r['los_count']:.2f} | {r['collisions']:.2f} | "
+              f"{r['arrival_rate']:.2f} |")
+    print(f"\nbest: {out['best']['model']} -> {Path(args.run) / 'best_model.zip'}")
+    return 0
+
+
 def cmd_scenarios(args: argparse.Namespace) -> int:
     import nfair_env
 
@@ -129,6 +142,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True)
     s.add_argument("--baseline", default="nf", help="policy name of the reference row")
     s.set_defaults(func=cmd_scoreboard)
+
+    se = sub.add_parser("select", help="pick a run's best checkpoint on a validation suite -> RUN/best_model.zip")
+    se.add_argument("run", help="a run directory of nfair train")
+    se.add_argument("--suite", default="atc5-val")
+    se.set_defaults(func=cmd_select)
 
     sc = sub.add_parser("scenarios", help="list registered scenarios")
     sc.set_defaults(func=cmd_scenarios)

@@ -24,6 +24,8 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
     # 5 aircraft in ATC units (random tracks at 10 aircraft per 10,000 NM^2, conflicts ahead)
     "atc5": (SuiteEntry("random_atc", tuple(range(10000, 10050)), {"n_aircraft": 5}),),
     "atc5-quick": (SuiteEntry("random_atc", tuple(range(10000, 10010)), {"n_aircraft": 5}),),
+    # validation seeds for model selection (checkpoints), disjoint from atc5's test seeds
+    "atc5-val": (SuiteEntry("random_atc", tuple(range(20000, 20020)), {"n_aircraft": 5}),),
     # 10 aircraft in ATC units, denser
     "atc10": (SuiteEntry("random_atc", tuple(range(10000, 10030)), {"n_aircraft": 10, "density": 15.0}),),
     # two-aircraft encounters in ATC units (deterministic geometry)
