@@ -414,3 +414,16 @@ def test_suite_seeds_are_held_out_from_training_seeds():
     draws = [venv._next_seed(k) for k in range(2) for _ in range(3000)]  # bounded
     assert not any(HELD_OUT_MIN <= s < HELD_OUT_MAX for s in draws)
     venv.close()
+
+
+def test_select_best_checkpoint(tmp_path):
+    from training.select import select_best
+
+    out = tmp_path / "sel"
+    _tiny(tmp_path, "sel", timesteps=160, checkpoint_every=80)
+    res = select_best(out, suite="encounters-atc", progress=False)
+    names = [c["model"] for c in res["candidates"]]
+    assert names[0] == "checkpoints/step_80.zip" and names[-1] == "model.zip" and len(names) >= 2, names
+    assert res["best"]["model"] in {c["model"] for c in res["candidates"]}
+    assert (out / "best_model.zip").stat().st_size > 1000 and read_sidecar(out / "best_model.zip")["algo"] == "ppo"
+    assert json.loads((out / "selection.json").read_text())["suite"] == "encounters-atc"
