@@ -540,6 +540,8 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help=f"integration substeps per decision (default {DEFAULT_ENV_KWARGS['substeps']})")
     parser.add_argument("--n-aircraft", type=int, default=None, help="aircraft per copy (scenarios that accept it)")
     parser.add_argument("--max-steps", type=int, default=None, help="env steps before truncation")
+    parser.add_argument("--algo-kwargs", default=None,
+                        help='SB3 algorithm settings as JSON, e.g. \'{"learning_rate": 1e-4}\' (override the defaults)')
     parser.add_argument("--final-episodes", type=int, default=10,
                         help="at the end, score model vs NF vs direct on this many held-out seeds (0 = off)")
     parser.add_argument("--reward-weights", default=None,
@@ -576,7 +578,16 @@ def run_train(args: argparse.Namespace) -> int:
         if not isinstance(weights, dict):
             raise ValueError("--reward-weights must be a JSON object, e.g. '{\"los\": -5}'")
         env_kwargs["reward_weights"] = weights
+    algo_kwargs = None
+    if args.algo_kwargs:
+        try:
+            algo_kwargs = json.loads(args.algo_kwargs)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f"--algo-kwargs must be a JSON object: {exc}") from None
+        if not isinstance(algo_kwargs, dict):
+            raise ValueError("--algo-kwargs must be a JSON object, e.g. '{\"learning_rate\": 1e-4}'")
     res = train(
+        algo_kwargs=algo_kwargs,
         algo=args.algo, residual=args.residual, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed,
         out_dir=args.out, n_envs=args.n_envs, env_kwargs=env_kwargs, eval_every=args.eval_every,
         checkpoint_every=args.checkpoint_every, resume=args.resume, eval_episodes=args.eval_episodes,
