@@ -181,6 +181,11 @@ class NfairParallelEnv(ParallelEnv):
         )
         self._effort_norm = (lim.omega_max, np.maximum(lim.climb_limit, -lim.descent_limit), lim.u_max - lim.u_min)
         self._level_tol = 1e-9 * float(np.max(ud))
+        ws = sc.workspace
+        self._ws_center = np.asarray(ws.center)
+        self._ws_sphere = ws.shape == "sphere"
+        self._ws_r2 = float(ws.radius) ** 2
+        self._ws_z = (ws.z_min, ws.z_max)
         iu, ju = np.triu_indices(n, 1)
         self._pair_i, self._pair_j = iu, ju
         self._pair_sh = np.maximum(sc.sep_h[iu], sc.sep_h[ju])
@@ -206,7 +211,7 @@ class NfairParallelEnv(ParallelEnv):
         if stacked.shape != (len(live), 3):
             bad = next(a for a in live if np.shape(actions[a]) != (3,))
             raise ValueError(f"action of {bad} must have shape (3,), got {np.shape(actions[bad])}")
-        if not np.all(np.isfinite(stacked)):
+        if not np.isfinite(stacked).all():
             bad = next(a for a in live if not np.all(np.isfinite(np.asarray(actions[a], dtype=float))))
             raise ValueError(f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
         arr[idx] = stacked
@@ -309,7 +314,7 @@ class NfairParallelEnv(ParallelEnv):
                 mt.collisions += coll_pairs.shape[0]
             herr = np.abs(wrap_angle(st.heading - st.goal_heading))
             arrived = fly & ~collided & (d_now <= sc.arrival_radius) & (herr <= sc.arrival_heading_tol)
-            left = fly & ~collided & ~arrived & ~sc.workspace.contains(st.pos)
+            left = fly & ~collided & ~arrived & ~self._inside(st.pos)
             ended = collided | arrived | left
             if ended.any():
                 outcome[arrived] = 1
@@ -336,8 +341,9 @@ class NfairParallelEnv(ParallelEnv):
         rewards = rw.total() * was_active
         obs = self._observe()
         infos: dict[int, dict] = {}
-        ended = np.flatnonzero(terminated | truncated)
-        if ended.size:
+        done_now = terminated | truncated
+        if done_now.any():
+            ended = np.flatnonzero(done_now)
             names = {1: "arrived", 2: "collision", 3: "left_workspace"}
             for i in ended:  # only the slots that end this step
                 infos[int(i)] = {"outcome": names.get(int(outcome[i]), "truncated"), "reward_terms": rw.breakdown(int(i))}
@@ -350,12 +356,15 @@ class NfairParallelEnv(ParallelEnv):
     def _proximity(self, pos: np.ndarray, fly: np.ndarray):
         """Pairs of flying aircraft with s < SEPARATION_CAP: (i, j, s) and collision pairs (K, 2)."""
         if self.n_slots <= DENSE_MAX_N:
-            keep = fly[self._pair_i] & fly[self._pair_j]
-            i, j = self._pair_i[keep], self._pair_j[keep]
+            i, j = self._pair_i, self._pair_j
+            sh, sv, contact = self._pair_sh, self._pair_sv, self._pair_contact
+            if not fly.all():
+                keep = fly[i] & fly[j]
+                i, j, sh, sv, contact = i[keep], j[keep], sh[keep], sv[keep], contact[keep]
             d = pos[j] - pos[i]
             dh = np.hypot(d[:, 0], d[:, 1])
-            s = np.maximum(dh / self._pair_sh[keep], np.abs(d[:, 2]) / self._pair_sv[keep])
-            coll = np.hypot(dh, d[:, 2]) < self._pair_contact[keep]
+            s = np.maximum(dh / sh, np.abs(d[:, 2]) / sv)
+            coll = np.hypot(dh, d[:, 2]) < contact
             near = s < SEPARATION_CAP
             return i[near], j[near], s[near], np.stack([i[coll], j[coll]], axis=-1)
         from .conflicts import collisions, pair_separation
@@ -365,6 +374,13 @@ class NfairParallelEnv(ParallelEnv):
         sep = pair_separation(pos[act], sc.sep_h[act], sc.sep_v[act], SEPARATION_CAP)
         coll = collisions(pos[act], sc.limits.radius[act])
         return act[sep.pairs[:, 0]], act[sep.pairs[:, 1]], sep.norm_sep, act[coll]
+
+    def _inside(self, pos: np.ndarray) -> np.ndarray:
+        """(N,) bool: positions inside the workspace (Workspace.contains, inlined for speed)."""
+        d = pos - self._ws_center
+        if self._ws_sphere:
+            return d[:, 0] ** 2 + d[:, 1] ** 2 + d[:, 2] ** 2 <= self._ws_r2
+        return (d[:, 0] ** 2 + d[:, 1] ** 2 <= self._ws_r2) & (pos[:, 2] >= self._ws_z[0]) & (pos[:, 2] <= self._ws_z[1])
 
     def _observe(self) -> np.ndarray:
         st, sc = self._state, self.scenario

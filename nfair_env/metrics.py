@@ -117,7 +117,10 @@ class MetricsAccumulator:
         self.path_length += moved * flying
         self.time_flown += f
         self.level_time += f * (np.abs(w) <= level_tol)
-        self.effort += np.abs(np.stack([omega, w, u - self.u_desired], axis=-1)) * f[:, None]
+        e = self.effort
+        e[:, 0] += np.abs(omega) * f
+        e[:, 1] += np.abs(w) * f
+        e[:, 2] += np.abs(u - self.u_desired) * f
 
     def add_separation(self, i: np.ndarray, j: np.ndarray, s: np.ndarray, dt: float) -> None:
         """Pairs (i < j) of flying aircraft with normalised separation s < SEPARATION_CAP."""
