@@ -132,8 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
         from .train import add_train_arguments
 
         add_train_arguments(t)
-    except ImportError as exc:  # training extras not installed
-        t.add_argument("rest", nargs=argparse.REMAINDER)
+    except ImportError as exc:  # training extras not installed: say so whatever the options
         t.set_defaults(_import_error=str(exc))
     t.set_defaults(func=cmd_train)
 
@@ -155,7 +154,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown and not getattr(args, "_import_error", None):
+        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
     if getattr(args, "_import_error", None):
         raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 'nfair-env[train]' ({args._import_error})")
     try:
