@@ -323,6 +323,22 @@ class _Pairs:
         return out
 
 
+def _quotient(N: np.ndarray, B: np.ndarray, collided: np.ndarray, k: float):
+    """Phi = N / (N^k + B)^(1/k) and c = (N^k + B)^(-1/k-1) (NF_SPEC §3.1), with N = B = 1
+    substituted on collided aircraft (their Phi is set to 1 by the caller).
+
+    Returns (any collided, N, B, c, phi). base > 0 off collisions: N >= 0 and B > 0 there.
+    """
+    anyc = bool(collided.any())
+    if anyc:
+        ok = ~collided
+        B = np.where(ok, B, 1.0)
+        N = np.where(ok, N, 1.0)
+    base = N**k + B
+    c = base ** (-1.0 / k - 1.0)
+    return anyc, N, B, c, N * base * c
+
+
 def _evaluate(
     self_pos: np.ndarray,
     nbr_pos: np.ndarray,
@@ -407,15 +423,7 @@ def _evaluate(
 
     N = gamma if f is None else gamma + f
     B = H * G * beta0
-    anyc = collided.any()
-    if anyc:
-        ok = ~collided
-        B = np.where(ok, B, 1.0)
-        N = np.where(ok, N, 1.0)
-    base = N**k + B
-    # base > 0 off collisions: N >= 0 and B > 0 there (G > 0, beta0 > 0, H > 0)
-    c = base ** (-1.0 / k - 1.0)
-    phi = N * base * c  # N (N^k + B)^(-1/k)
+    anyc, N, B, c, phi = _quotient(N, B, collided, k)
     nk = N / k
     Bc = B * c
     nkc = nk * c
@@ -533,14 +541,7 @@ def _evaluate_dense(
         fp = np.where(act, (6.0 * params.Y / params.X) * g * (g - 1.0), 0.0)
     GB = G * beta0
     B = H * GB
-    anyc = collided.any()
-    if anyc:
-        ok = ~collided
-        B = np.where(ok, B, 1.0)
-        N = np.where(ok, N, 1.0)
-    base = N**k + B
-    c = base ** (-1.0 / k - 1.0)
-    phi = N * base * c
+    anyc, N, B, c, phi = _quotient(N, B, collided, k)
     nkc = N * c / k
     a = 2.0 * p * GB * nkc
     hb = H * beta0 * nkc

@@ -12,7 +12,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -22,13 +21,9 @@ def _scenario_options(args: argparse.Namespace) -> dict:
     if getattr(args, "n_aircraft", None) is not None:
         opts["n_aircraft"] = args.n_aircraft
     if getattr(args, "scenario_options", None):
-        try:
-            extra = json.loads(args.scenario_options)
-        except json.JSONDecodeError as exc:
-            raise SystemExit(f"--scenario-options must be a JSON object: {exc}")
-        if not isinstance(extra, dict):
-            raise SystemExit("--scenario-options must be a JSON object")
-        opts.update(extra)
+        from .options import json_object_option
+
+        opts.update(json_object_option(args.scenario_options, "--scenario-options"))
     return opts
 
 
@@ -88,7 +83,7 @@ def cmd_select(args: argparse.Namespace) -> int:
     from .select import select_best
 
     out = select_best(args.run, args.suite)
-    print(f"| model | path eff | LoS | collisions | arrival |\n|---|---|---|---|---|")
+    print("| model | path eff | LoS | collisions | arrival |\n|---|---|---|---|---|")
     for r in [{"model": "nf (reference)", **out["nf"]}, *out["candidates"]]:
         print(f"| {r['model']} | {r['mean_path_efficiency']:.4f} | {r['los_count']:.2f} | {r['collisions']:.2f} | "
               f"{r['arrival_rate']:.2f} |")

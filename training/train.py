@@ -39,6 +39,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .models import LearnedPolicy, algo_class, read_sidecar, save_model
+from .options import json_object_option
 from .residual import (DEFAULT_LOG_STD, DEFAULT_SCALE, ResidualHook, init_residual_model, make_reference_policy,
                        resolve_reference_spec)
 from .vec_env import NfairVecEnv
@@ -571,21 +572,8 @@ def run_train(args: argparse.Namespace) -> int:
     if args.max_steps is not None:
         env_kwargs["max_steps"] = args.max_steps
     if args.reward_weights:
-        try:
-            weights = json.loads(args.reward_weights)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--reward-weights must be a JSON object: {exc}") from None
-        if not isinstance(weights, dict):
-            raise ValueError("--reward-weights must be a JSON object, e.g. '{\"los\": -5}'")
-        env_kwargs["reward_weights"] = weights
-    algo_kwargs = None
-    if args.algo_kwargs:
-        try:
-            algo_kwargs = json.loads(args.algo_kwargs)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f"--algo-kwargs must be a JSON object: {exc}") from None
-        if not isinstance(algo_kwargs, dict):
-            raise ValueError("--algo-kwargs must be a JSON object, e.g. '{\"learning_rate\": 1e-4}'")
+        env_kwargs["reward_weights"] = json_object_option(args.reward_weights, "--reward-weights")
+    algo_kwargs = json_object_option(args.algo_kwargs, "--algo-kwargs") if args.algo_kwargs else None
     res = train(
         algo_kwargs=algo_kwargs,
         algo=args.algo, residual=args.residual, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed,
