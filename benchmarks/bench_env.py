@@ -27,7 +27,6 @@ def run(n: int, steps: int, mode: str, seed: int = 0) -> float:
     rng = np.random.default_rng(seed)
     space = env.action_space(env.possible_agents[0])
     pre = rng.uniform(-1, 1, (steps, n, 3)).astype(np.float32)
-    names = env.possible_agents
     agent_steps = 0
     t0 = time.perf_counter()
     for k in range(steps):
@@ -44,7 +43,6 @@ def run(n: int, steps: int, mode: str, seed: int = 0) -> float:
             acts = {a: space.sample() for a in env.agents}
             env.step(acts)
             agent_steps += len(acts)
-    del names
     return agent_steps / (time.perf_counter() - t0)
 
 

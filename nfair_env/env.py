@@ -45,7 +45,7 @@ class NfairParallelEnv(ParallelEnv):
     frame, speeds, limits, K nearest neighbours within the sensing radius with a mask).
 
     **Reward**: weighted sum of the named terms of :mod:`nfair_env.rewards` (progress,
-    los, collision, arrival, control_effort, time, left_workspace), summed over substeps.
+    los, collision, arrival, control_effort, time, left_workspace, detour), summed over substeps.
 
     **Termination** (per aircraft): arrival (within ``scenario.arrival_radius`` of the goal,
     heading within ``scenario.arrival_heading_tol``), collision (3D distance < r_i + r_j;
