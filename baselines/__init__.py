@@ -7,8 +7,7 @@
 
 from .base import Policy, actions_dict
 from .direct import DirectPolicy
-from .navigation_function import NFParams, Potential, potential
-from .nf_controller import NFControls, NFFrame, NFOptions, NFPolicy, nf_controls
+from .nf import NFControls, NFFrame, NFOptions, NFParams, NFPolicy, Potential, nf_controls, potential
 
 __all__ = ["DirectPolicy", "NFControls", "NFFrame", "NFOptions", "NFParams", "NFPolicy", "Policy", "Potential",
            "actions_dict", "nf_controls", "potential"]
