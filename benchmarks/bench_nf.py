@@ -4,9 +4,11 @@ Random traffic in the normalised frame with a handful of neighbours each (about 
 d_s), N = 5, 100, 1000. Prints a table: mean neighbours per aircraft, the potential alone,
 the control law core :func:`baselines.nf_controller.nf_controls`, and the full policy step
 :meth:`baselines.nf_controller.NFPolicy.controls` (frame conversion, limits), in ms per call,
-against the targets (0.3 ms at N = 5, 20 ms at N = 1000, for the core).
+against the targets (0.3 ms at N = 5, 20 ms at N = 1000, for the core). A second table
+times the batched ``NFPolicy.controls(traffic, scenarios) -> (B, N, 3)`` (and DirectPolicy's)
+on B copies of random_atc at N = 5 (target: 10 ms per call at B = 1024).
 
-Usage: ``python benchmarks/bench_nf.py [--quick] [--seed S] [--sizes 5 100 1000]``
+Usage: ``python benchmarks/bench_nf.py [--quick] [--seed S] [--sizes 5 100 1000] [--batches 1 64 1024]``
 """
 
 from __future__ import annotations
@@ -27,6 +29,8 @@ from nfair_env.scenarios.base import AircraftLimits, Scenario, Workspace  # noqa
 from nfair_env.state import TrafficState  # noqa: E402
 
 TARGETS_MS = {5: 0.3, 1000: 20.0}
+#: NF controls for a whole batch (issue 7): B = 1024 copies x N = 5 in <= 10 ms per call.
+BATCH_TARGET_MS = {(1024, 5): 10.0}
 
 
 def random_traffic(n: int, rng: np.random.Generator, neighbours: float = 4.5) -> dict:
@@ -123,6 +127,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="fewer repetitions")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 100, 1000])
+    ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024], help="B of the batched table (N = 5)")
     args = ap.parse_args(argv)
     rng = np.random.default_rng(args.seed)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -136,10 +141,47 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{r['n']:>6} {r['neighbours']:>8.2f} {r['pot']:>13.3f} {r['core']:>15.3f} {r['policy']:>10.3f} "
               f"{'' if tgt is None else f'{tgt:.1f}':>10} {ok:>4}")
     print()
+    print(f"{'batched B':>9} {'N':>3} {'NFPolicy ms':>12} {'(no stats)':>11} {'us/aircraft':>12} {'Direct ms':>10} "
+          f"{'target ms':>10} {'ok':>4}")
+    for b in args.batches:
+        r = bench_batched(b, 5, args.quick)
+        tgt = BATCH_TARGET_MS.get((b, 5))
+        ok = "" if tgt is None else ("yes" if r["nf"] <= tgt else "NO")
+        print(f"{b:>9} {5:>3} {r['nf']:>12.3f} {r['nf_norec']:>11.3f} {1e3 * r['nf'] / (5 * b):>12.2f} "
+              f"{r['direct']:>10.3f} {'' if tgt is None else f'{tgt:.1f}':>10} {ok:>4}")
+    print()
     print(f"{'paper5 episode':<16} {'steps':>6} {'wall s':>8} {'NF ms/step':>11} {'env ms/step':>12}")
     for law in ("faithful", "forward"):
         e = paper5_episode(law)
         print(f"{law:<16} {e['steps']:>6} {e['wall']:>8.2f} {e['nf_ms']:>11.3f} {e['env_ms']:>12.3f}")
+
+
+def bench_batched(b: int, n: int, quick: bool, scenario: str = "random_atc") -> dict:
+    """Per-call ms of the batched ``controls(traffic, scenarios) -> (B, N, 3)`` of NFPolicy
+    and DirectPolicy on B copies of ``scenario`` (seeds 0..B-1) at their starts, with about
+    one aircraft in ten inactive."""
+    from baselines.direct import DirectPolicy
+    from nfair_env.scenarios import make_scenario
+    from nfair_env.sim.state import ScenarioBatch, Traffic
+
+    scs = [make_scenario(scenario, np.random.default_rng(s), n_aircraft=n) for s in range(b)]
+    sb = ScenarioBatch.from_scenarios(scs)
+    st = lambda f: np.stack([f(sc) for sc in scs])  # noqa: E731
+    rng = np.random.default_rng(1)
+    tr = Traffic(
+        pos=st(lambda s: s.start_pos), heading=st(lambda s: s.start_heading), u=st(lambda s: s.limits.u_desired),
+        w=np.zeros((b, n)), omega=np.zeros((b, n)), active=rng.uniform(size=(b, n)) > 0.1,
+        goal=st(lambda s: s.goal_pos), goal_heading=st(lambda s: s.goal_heading), time=np.zeros(b),
+        steps=np.zeros(b, np.int64), age=np.ones((b, n), np.int64),
+    )
+    reps = 5 if quick else 20
+    nf = NFPolicy()
+    nf.controls(tr, sb)  # binds the batch (per-copy frames) once
+    t_nf = _time(lambda: nf.controls(tr, sb), reps)
+    t_nf_norec = _time(lambda: nf.controls(tr, sb, record=False), reps)
+    direct = DirectPolicy()
+    t_d = _time(lambda: direct.controls(tr, sb), reps)
+    return dict(b=b, n=n, nf=t_nf, nf_norec=t_nf_norec, direct=t_d)
 
 
 def paper5_episode(law: str) -> dict:

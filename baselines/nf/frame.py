@@ -131,4 +131,73 @@ class NFFrame:
         return np.asarray(omega, dtype=np.float64) / self.T_s
 
 
-__all__ = ["NFFrame"]
+
+class NFFrameBatch:
+    """The frames of B copies, one :class:`NFFrame` each, as (B,) arrays (updated per copy).
+
+    The conversions take (B, N, ...) arrays and apply copy b's frame to row b, with the same
+    arithmetic as :class:`NFFrame` (so copy b's result equals ``frames[b]``'s, bit for bit).
+
+    Attributes:
+        frames: the B :class:`NFFrame` objects. L, kappa, T_s, workspace_radius: (B,).
+        center: (B, 3). zs: (B, 3) [1, 1, kappa].
+    """
+
+    def __init__(self, n_envs: int) -> None:
+        b = int(n_envs)
+        self.frames: list[NFFrame | None] = [None] * b
+        self.L = np.ones(b)
+        self.kappa = np.ones(b)
+        self.T_s = np.ones(b)
+        self.workspace_radius = np.ones(b)
+        self.center = np.zeros((b, 3))
+        self.zs = np.ones((b, 3))
+        self._derive()
+
+    def set_copy(self, b: int, frame: NFFrame) -> None:
+        """Install ``frame`` as copy ``b``'s (call :meth:`finish` after a series of updates)."""
+        self.frames[b] = frame
+        self.L[b] = frame.L
+        self.kappa[b] = frame.kappa
+        self.T_s[b] = frame.T_s
+        self.workspace_radius[b] = frame.workspace_radius
+        self.center[b] = frame.center
+        self.zs[b, 2] = frame.kappa
+
+    def finish(self) -> None:
+        """Recompute the derived per-copy factors after :meth:`set_copy` calls."""
+        self._derive()
+
+    def _derive(self) -> None:
+        L, T = self.L, self.T_s
+        self._c3 = self.center[:, None, :]
+        self._z3 = self.zs[:, None, :]
+        self._L3 = L[:, None, None]
+        self._v3 = (T / L)[:, None, None]  # T_s / L: velocities and speeds into the frame
+        self._tl = (T / L)[:, None]
+        self._lt = (L / T)[:, None]  # L / T_s: speeds out of the frame
+        self._wl = (L / (self.kappa * T))[:, None]
+        self._T = T[:, None]
+
+    def pos_to(self, pos: np.ndarray) -> np.ndarray:
+        """(B, N, 3) scenario positions -> frame positions."""
+        return (pos - self._c3) * self._z3 / self._L3
+
+    def vel_to(self, v: np.ndarray) -> np.ndarray:
+        """(B, N, 3) scenario velocities -> frame velocities."""
+        return v * self._z3 * self._v3
+
+    def speed_from(self, u: np.ndarray) -> np.ndarray:
+        """(B, N) horizontal speed (frame) -> scenario."""
+        return u * self._lt
+
+    def vspeed_from(self, w: np.ndarray) -> np.ndarray:
+        """(B, N) vertical speed (frame) -> scenario: w = w~ L / (kappa T_s)."""
+        return w * self._wl
+
+    def rate_from(self, omega: np.ndarray) -> np.ndarray:
+        """(B, N) turn rate (frame) -> scenario."""
+        return omega / self._T
+
+
+__all__ = ["NFFrame", "NFFrameBatch"]

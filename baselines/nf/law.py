@@ -203,7 +203,7 @@ def _arr(x: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def potential_stage(inp: LawInputs, params: NFParams, pairs: np.ndarray | None, active: np.ndarray | None,
-                    sensing_radius: np.ndarray) -> PotentialStage:
+                    sensing_radius: np.ndarray, block: int | None = None) -> PotentialStage:
     """Stage 1: Phi_i, grad_i Phi_i and dPhi_i/dt (NF_SPEC §2, §3).
 
     Dense blocks (every slot of a copy a candidate, inactive ones masked) when no pairs are
@@ -216,16 +216,17 @@ def potential_stage(inp: LawInputs, params: NFParams, pairs: np.ndarray | None, 
         pairs: optional (M, 2) flat candidate pairs (sorted by i).
         active: A bool or None: the slots that are aircraft (others are no one's neighbour).
         sensing_radius: A d_s per aircraft (constant within a copy), length.
+        block: slots per copy (default: the last axis of A); a raveled (B N,) shape needs it.
     """
     shape = inp.heading.shape
-    n = shape[-1]
-    dense = pairs is None and params.form == "product" and n <= DENSE_EVAL_MAX_N and len(shape) <= 2
+    n = shape[-1] if block is None else int(block)
+    dense = pairs is None and params.form == "product" and n <= DENSE_EVAL_MAX_N and len(shape) <= 2 and n == shape[-1]
     if dense:
         ds = sensing_radius[..., 0] if len(shape) == 2 else sensing_radius[0]
         nh = Neighbourhood.dense(inp.radii, ds, active)
     else:
         if pairs is None:
-            blk = shape if len(shape) == 2 else (1,) + shape
+            blk = (inp.heading.size // n, n)
             pairs = block_pairs(inp.pos.reshape(blk + (3,)), sensing_radius.reshape(blk)[:, 0],
                                 None if active is None else active.reshape(blk))
         nh = Neighbourhood.sparse(np.asarray(pairs, dtype=np.int64).reshape(-1, 2), inp.radii,
@@ -603,12 +604,12 @@ def nf_controls(
         return a.reshape(ash + (3,)) if flat else a
 
     cc = vec(opt.c if opt.c is not None else (0.01 if c is None else c))
-    guard = opt.u_max if opt.u_max is not None else opt.u_max_factor * vec(u_desired)
+    guard = opt.u_max if opt.u_max is not None else opt.u_max_factor * _arr(u_desired, shape)
     if u_max is not None:
-        guard = np.minimum(guard, vec(u_max))
+        guard = np.minimum(guard, _arr(u_max, shape))
     wcap = opt.omega_max
     if omega_max is not None:
-        wcap = np.minimum(np.inf if wcap is None else wcap, vec(omega_max))
+        wcap = np.minimum(np.inf if wcap is None else wcap, _arr(omega_max, shape))
     gh = vec(goal_headings)
     radii = vec(radii)
     rwv = vec(params.workspace_radius if workspace_radius is None else workspace_radius)
@@ -621,7 +622,7 @@ def nf_controls(
     act = None if active is None else np.broadcast_to(np.asarray(active, dtype=bool), shape).reshape(ash)
     ds = vec(params.sensing_radius if sensing_radius is None else sensing_radius)
 
-    pot = potential_stage(inp, params, pairs, act, ds)
+    pot = potential_stage(inp, params, pairs, act, ds, block=n)
     sp = speed_stage(inp, pot, opt)
     vs = vertical_stage(inp, pot, sp, opt)
     phi_ref, ref_dot = reference_heading_stage(inp, pot, sp, vs.w, params, opt)

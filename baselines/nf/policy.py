@@ -13,11 +13,12 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from nfair_env.dynamics import clip_controls, controls_to_actions
-from nfair_env.scenarios.base import AircraftLimits, Scenario
+from nfair_env.scenarios.base import Scenario
+from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.state import TrafficState
 
 from ..base import actions_dict
-from .frame import NFFrame
+from .frame import NFFrame, NFFrameBatch
 from .law import NFControls, nf_controls
 from .options import NFOptions, NFParams
 
@@ -27,7 +28,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 @dataclass
 class NFStats:
-    """Per-episode counters of :class:`NFPolicy` (reset by ``reset``).
+    """Counters of :class:`NFPolicy`: per episode for the single-env API (reset by ``reset``
+    and by a new scenario), since the batch was bound for the batched API (summed over copies).
 
     Counts are agent-steps (one per active aircraft per ``act``/``controls`` call).
 
@@ -40,7 +42,8 @@ class NFStats:
         collided: Phi_i = 1 (contact or outside the workspace ball) seen by the law.
         phi_rise: en-route agent-steps (farther than 2c from the goal) where Phi_i rose by
             more than ``phi_rise_tol`` since the previous call; phi_rise_max the largest rise.
-        per_aircraft_phi_rise, per_aircraft_reversing: (N_slots,) int counts.
+        per_aircraft_phi_rise, per_aircraft_reversing: int counts per slot, (N,) for the
+            single-env API, (B, N) for the batched one.
     """
 
     steps: int = 0
@@ -73,8 +76,36 @@ class NFStats:
         return {k: getattr(self, k) / n for k in keys}
 
 
+def as_batch(traffic: TrafficState, age: np.ndarray | None = None) -> Traffic:
+    """One env's :class:`TrafficState` (N,) as a batched :class:`Traffic` (1, N) of views.
+
+    Args:
+        traffic: the state. age: (1, N) int64 slot ages (default: ones, i.e. no slot just
+            spawned: a policy's memory is then kept).
+    """
+    return Traffic(
+        pos=traffic.pos[None], heading=traffic.heading[None], u=traffic.u[None], w=traffic.w[None],
+        omega=traffic.omega[None], active=np.asarray(traffic.active, dtype=bool)[None], goal=traffic.goal[None],
+        goal_heading=traffic.goal_heading[None], time=np.array([float(traffic.time)]), steps=np.zeros(1, np.int64),
+        age=np.ones((1, traffic.n), np.int64) if age is None else age,
+    )
+
+
 class NFPolicy:
     """The seed paper's decentralised dipolar-NF controller as a :class:`baselines.base.Policy`.
+
+    Two interfaces over one batched implementation:
+
+    * batched: ``controls(traffic: Traffic, scenarios: ScenarioBatch) -> (B, N, 3)`` for B
+      copies at once (the law runs once over all B x N slots; neighbours only within a copy);
+    * single env: ``controls(TrafficState (N,), Scenario) -> (N, 3)`` (wrapped as B = 1) and
+      ``act(env)``.
+
+    Per-copy state (the frame and the scaled limits) is rebuilt for the copies whose
+    ``scenarios.scenario_id`` changed; per-aircraft memory (the previous Phi_i of the
+    Phi-rise counter) is cleared there and where ``traffic.age == 0``. Neighbour velocities are
+    the broadcast ones, ``traffic.vel`` (the controls applied over the last step), so the law
+    keeps no other memory.
 
     Args:
         options: :class:`NFOptions` (default: the faithful law).
@@ -84,13 +115,16 @@ class NFPolicy:
         radius: collision radius the NF keeps apart: "auto" (the aircraft radius for
             normalised scenarios; max(radius, sep_h / 2) for SI ones, so that
             r_i + r_j = S_h: the protected zone, NF_SPEC §6.2), "collision" or "separation".
-        use_scenario_sensing: take d_s from ``scenario.sensing_radius``.
+        use_scenario_sensing: take d_s from the scenario (``scenario.sensing_radius``, or the
+            batch's ``sensing_radius``, which is the env config's when set).
         phi_rise_tol: tolerance of the Phi-rise counter.
 
     Attributes:
-        stats: :class:`NFStats` of the current episode.
-        last: the :class:`NFControls` of the last call (frame units, active aircraft only).
-        frame: the :class:`NFFrame` in use.
+        stats: :class:`NFStats`.
+        last: the :class:`NFControls` of the last call (frame units): the active aircraft
+            only, in slot order, for the single-env API; all (B, N) slots for the batched one.
+        frame: the :class:`NFFrame` of copy 0 (the env's for the single-env API).
+        frames: the :class:`NFFrameBatch` in use.
     """
 
     def __init__(
@@ -106,46 +140,88 @@ class NFPolicy:
             raise ValueError(f"radius must be 'auto', 'collision' or 'separation', got {radius!r}")
         self.options = options if options is not None else NFOptions()
         self.base_params = params if params is not None else NFParams()
+        self.params = self.base_params
         self.radius_mode = radius
         self.use_scenario_sensing = use_scenario_sensing
         self.phi_rise_tol = float(phi_rise_tol)
         self.name = f"nf_{self.options.law}"
         self.stats = NFStats()
-        self.last: NFControls | None = None
-        self.frame: NFFrame | None = None
-        self._scenario: Scenario | None = None
-        self._prev_phi: np.ndarray | None = None
+        self.frames: NFFrameBatch | None = None
+        self._batch: ScenarioBatch | None = None  # the batch the per-copy arrays belong to
+        self._sid: np.ndarray | None = None
+        self._scenario: Scenario | None = None  # single-env API: its scenario and 1-copy batch
+        self._single: ScenarioBatch | None = None
+        self._last: NFControls | None = None
+        self._last_act: np.ndarray | None = None
+        self._last_single = False
 
-    # -- setup ---------------------------------------------------------------------------
-    def _setup(self, scenario: Scenario, sensing_radius: float | None = None) -> None:
-        kappa = self.base_params.kappa
-        frame = NFFrame.from_scenario(scenario, kappa=kappa)
-        lim = scenario.limits
-        n = scenario.n_aircraft
+    # -- per-copy setup ------------------------------------------------------------------
+    def _bind(self, sb: ScenarioBatch) -> None:
+        """Allocate the per-copy arrays for batch ``sb`` (every copy then counts as changed)."""
+        b, n = sb.n_envs, sb.n_aircraft
+        self._batch = sb
+        self._sid = np.full(b, -1, dtype=np.int64)
+        self.frames = NFFrameBatch(b)
+        z = lambda: np.zeros((b, n))  # noqa: E731
+        self._radii, self._ud, self._climb, self._descent = z(), z(), z(), z()
+        self._umax, self._wmax, self._c, self._ds, self._rw = z(), z(), z(), z(), z()
+        self._rev = np.zeros((b, n), dtype=bool)
+        self._prev_phi = np.full((b, n), np.nan)
+        self.stats = NFStats(per_aircraft_phi_rise=np.zeros((b, n), np.int64),
+                             per_aircraft_reversing=np.zeros((b, n), np.int64))
+
+    def _setup_copy(self, b: int, sc: Scenario, sensing_radius: float) -> None:
+        """Frame and frame-scaled limits of copy ``b`` from its scenario."""
+        frame = NFFrame.from_scenario(sc, kappa=self.base_params.kappa)
+        lim = sc.limits
         mode = self.radius_mode
         if mode == "auto":
-            mode = "collision" if scenario.units == "normalised" else "separation"
-        r = lim.radius if mode == "collision" else np.maximum(lim.radius, 0.5 * scenario.sep_h)
-        upd: dict[str, Any] = {"workspace_radius": frame.workspace_radius}
-        if self.use_scenario_sensing:
-            ds = scenario.sensing_radius if sensing_radius is None else sensing_radius
-            upd["sensing_radius"] = float(frame.length_to(ds))
-        self.params = replace(self.base_params, **upd)
-        self.frame = frame
+            mode = "collision" if sc.units == "normalised" else "separation"
+        r = lim.radius if mode == "collision" else np.maximum(lim.radius, 0.5 * sc.sep_h)
+        self.frames.set_copy(b, frame)
+        self._radii[b] = frame.length_to(r)
+        self._ud[b] = frame.speed_to(lim.u_desired)
+        self._climb[b] = frame.angle_to(lim.climb_limit)
+        self._descent[b] = frame.angle_to(lim.descent_limit)
+        self._umax[b] = frame.speed_to(lim.u_max)
+        self._wmax[b] = frame.rate_to(lim.omega_max)
+        self._rev[b] = lim.u_min < 0
+        self._c[b] = float(frame.length_to(sc.target_radius))
+        self._ds[b] = float(frame.length_to(sensing_radius)) if self.use_scenario_sensing else self.base_params.sensing_radius
+        self._rw[b] = frame.workspace_radius
+
+    def _sync(self, sb: ScenarioBatch, age: np.ndarray | None) -> None:
+        """Rebuild the copies whose scenario changed; clear memory there and where age == 0."""
+        if sb is not self._batch or self._sid.shape[0] != sb.n_envs or self._radii.shape[1] != sb.n_aircraft:
+            self._bind(sb)
+        changed = np.flatnonzero(sb.scenario_id != self._sid)
+        if changed.size:
+            for b in changed:  # only copies that just got a new scenario (reset / autoreset)
+                self._setup_copy(int(b), sb.scenarios[b], float(sb.sensing_radius[b]))
+            self.frames.finish()
+            self._sid = sb.scenario_id.copy()
+            self._prev_phi[changed] = np.nan
+        if age is None:
+            return
+        spawned = age == 0
+        if spawned.any():
+            self._prev_phi[spawned] = np.nan
+
+    def _setup(self, scenario: Scenario, sensing_radius: float | None = None) -> None:
+        """Single-env API: bind a one-copy batch of ``scenario`` and clear the statistics."""
         self._scenario = scenario
-        self._radii = frame.length_to(r)
-        self._ud = frame.speed_to(lim.u_desired)
-        self._climb = frame.angle_to(lim.climb_limit)
-        self._descent = frame.angle_to(lim.descent_limit)
-        self._umax = frame.speed_to(lim.u_max)
-        self._wmax = frame.rate_to(lim.omega_max)
-        self._rev = lim.u_min < 0
-        self._c = float(frame.length_to(scenario.target_radius))
-        self._prev_phi = np.full(n, np.nan)
-        self._lim_cache = None
-        self.stats = NFStats(
-            per_aircraft_phi_rise=np.zeros(n, dtype=np.int64), per_aircraft_reversing=np.zeros(n, dtype=np.int64)
-        )
+        self._single = ScenarioBatch.from_scenarios([scenario], sensing_radius=sensing_radius)
+        self._bind(self._single)
+        self._sync(self._single, None)
+        self.stats = NFStats(per_aircraft_phi_rise=np.zeros(scenario.n_aircraft, np.int64),
+                             per_aircraft_reversing=np.zeros(scenario.n_aircraft, np.int64))
+        self.params = replace(self.base_params, workspace_radius=float(self._rw[0, 0]),
+                              **({"sensing_radius": float(self._ds[0, 0])} if self.use_scenario_sensing else {}))
+
+    @property
+    def frame(self) -> NFFrame | None:
+        """The :class:`NFFrame` of copy 0 (the env's scenario for the single-env API)."""
+        return None if self.frames is None else self.frames.frames[0]
 
     def reset(self, env: "NfairParallelEnv") -> None:
         """Build the frame from ``env.scenario`` and clear the statistics.
@@ -157,91 +233,102 @@ class NFPolicy:
         self._setup(env.scenario, getattr(cfg, "sensing_radius", None))
 
     # -- core ----------------------------------------------------------------------------
-    def controls(self, traffic: TrafficState, scenario: Scenario, record: bool = True) -> np.ndarray:
-        """Controls for every slot, in the scenario's units, clipped to the aircraft limits.
+    def controls(self, traffic: Traffic | TrafficState, scenarios: ScenarioBatch | Scenario,
+                 record: bool = True) -> np.ndarray:
+        """Controls for every slot, in the scenarios' units, clipped to the aircraft limits.
 
-        Inactive slots are ignored (not neighbours) and get zeros. Neighbour velocities are
-        the broadcast ones, ``traffic.vel`` (the controls applied over the last step).
+        Inactive slots are nobody's neighbour and get zeros. Neighbour velocities are the
+        broadcast ones, ``traffic.vel`` (the controls applied over the last step).
 
         Args:
-            traffic: the current :class:`TrafficState` (N slots).
-            scenario: its :class:`Scenario`.
+            traffic: a batched :class:`Traffic` (B, N), or one env's :class:`TrafficState` (N,).
+            scenarios: the :class:`ScenarioBatch` of ``traffic``, or the env's :class:`Scenario`.
             record: update :attr:`stats` and :attr:`last`.
 
         Returns:
-            (N, 3) [u, w, omega].
+            (B, N, 3) [u, w, omega] for a batch; (N, 3) for a single env.
         """
-        if scenario is not self._scenario:
-            self._setup(scenario)
-        fr = self.frame
-        assert fr is not None
-        act = np.flatnonzero(np.asarray(traffic.active, dtype=bool))
-        n_slots = traffic.n
-        out = np.zeros((n_slots, 3))
-        if act.size == 0:
-            return out
-        pos = fr.pos_to(traffic.pos[act])
-        goals = fr.pos_to(traffic.goal[act])
-        vel = fr.vel_to(traffic.vel[act])
+        if isinstance(traffic, TrafficState):
+            if scenarios is not self._scenario:
+                self._setup(scenarios)
+            self._last_single = True
+            return self._controls(as_batch(traffic), self._single, record)[0]
+        self._last_single = False
+        return self._controls(traffic, scenarios, record)
+
+    def _controls(self, tr: Traffic, sb: ScenarioBatch, record: bool) -> np.ndarray:
+        self._sync(sb, tr.age)
+        fr = self.frames
+        act = np.asarray(tr.active, dtype=bool)
+        pos = fr.pos_to(tr.pos)
+        goals = fr.pos_to(tr.goal)
+        vel = fr.vel_to(tr.vel)
         res = nf_controls(
-            pos, traffic.heading[act], vel, goals, traffic.goal_heading[act], self._radii[act], self._ud[act],
-            self._climb[act], self._descent[act], self.params, self.options,
-            u_max=self._umax[act], omega_max=self._wmax[act], c=self._c, can_reverse=self._rev[act],
+            pos, tr.heading, vel, goals, tr.goal_heading, self._radii, self._ud, self._climb, self._descent,
+            self.base_params, self.options, u_max=self._umax, omega_max=self._wmax, c=self._c, can_reverse=self._rev,
+            active=act, sensing_radius=self._ds, workspace_radius=self._rw,
         )
         u = fr.speed_from(res.u)
         w = fr.vspeed_from(res.w)
         om = fr.rate_from(res.omega)
-        lim = self._limits_of(scenario, act)
+        lim = sb.limits
         uc, wc, oc = clip_controls(u, w, om, lim)
-        out[act, 0], out[act, 1], out[act, 2] = uc, wc, oc
+        out = np.empty(tr.pos.shape)
+        out[..., 0], out[..., 1], out[..., 2] = uc, wc, oc
+        out[~act] = 0.0
         if record:
             self._record(res, act, pos, goals, u, w, om, uc, wc, oc, lim)
         return out
 
-    def _limits_of(self, scenario: Scenario, act: np.ndarray) -> AircraftLimits:
-        """The limits of the active slots ``act`` (cached for the last active set)."""
-        if act.size == scenario.n_aircraft:
-            return scenario.limits
-        key = act.tobytes()
-        if self._lim_cache is None or self._lim_cache[0] != key:
-            self._lim_cache = (key, scenario.limits.subset(act))
-        return self._lim_cache[1]
-
-    def _record(self, res: NFControls, act, pos, goals, u, w, om, uc, wc, oc, lim: AircraftLimits) -> None:
+    def _record(self, res: NFControls, act, pos, goals, u, w, om, uc, wc, oc, lim) -> None:
         st = self.stats
+        single = self._last_single
+
+        def count(mask: np.ndarray) -> int:
+            return int(np.count_nonzero(mask & act))
+
         st.steps += 1
-        st.agent_steps += int(act.size)
-        st.case2 += int(res.case2.sum())
-        st.u_capped += int(res.u_capped.sum())
-        st.omega_capped += int((res.omega_capped | (np.abs(oc) < np.abs(om) * (1 - 1e-12))).sum())
-        st.reversing += int(res.reversing.sum())
-        st.reverse_clipped += int((res.reversing & (lim.u_min > 0)).sum())
+        st.agent_steps += int(np.count_nonzero(act))
+        st.case2 += count(res.case2)
+        st.u_capped += count(res.u_capped)
+        st.omega_capped += count(res.omega_capped | (np.abs(oc) < np.abs(om) * (1 - 1e-12)))
+        st.reversing += count(res.reversing)
+        st.reverse_clipped += count(res.reversing & (lim.u_min > 0))
         tol = 1e-12 * np.maximum(np.abs(lim.u_max), 1.0)
         changed = (np.abs(uc - u) > tol) | (np.abs(wc - w) > tol) | (np.abs(oc - om) > 1e-12)
-        st.limit_clipped += int(changed.sum())
-        st.collided += int(res.collided.sum())
-        st.per_aircraft_reversing[act] += res.reversing
-        prev = self._prev_phi[act]
+        st.limit_clipped += count(changed)
+        st.collided += count(res.collided)
+        rev = res.reversing & act
+        st.per_aircraft_reversing += rev[0] if single else rev
+        prev = self._prev_phi
         rise = res.phi - prev
-        en_route = np.linalg.norm(pos - goals, axis=1) > 2.0 * (self.options.c or self._c)
-        rose = np.isfinite(rise) & (rise > self.phi_rise_tol) & en_route
-        st.phi_rise += int(rose.sum())
-        st.per_aircraft_phi_rise[act] += rose
+        c = self._c if self.options.c is None else self.options.c
+        e = pos - goals
+        en_route = np.sqrt(np.add.reduce(e * e, -1)) > 2.0 * c
+        rose = np.isfinite(rise) & (rise > self.phi_rise_tol) & en_route & act
         if rose.any():
+            st.phi_rise += int(np.count_nonzero(rose))
+            st.per_aircraft_phi_rise += rose[0] if single else rose
             st.phi_rise_max = max(st.phi_rise_max, float(rise[rose].max()))
-        self._prev_phi[act] = res.phi
-        self.last = res
+        np.copyto(self._prev_phi, res.phi, where=act)
+        self._last = res
+        self._last_act = act
+
+    @property
+    def last(self) -> NFControls | None:
+        """The law's output of the last recorded call (see the class attributes)."""
+        if self._last is None or not self._last_single:
+            return self._last
+        return self._last.take(np.flatnonzero(self._last_act.reshape(-1)))
 
     def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents (actions through the env's action map)."""
         traffic = env.traffic
         scenario = env.scenario
         ctrl = self.controls(traffic, scenario)
-        actions = np.zeros((traffic.n, 3), dtype=np.float32)
-        act = np.flatnonzero(np.asarray(traffic.active, dtype=bool))
-        if act.size:
-            actions[act] = controls_to_actions(ctrl[act, 0], ctrl[act, 1], ctrl[act, 2], self._limits_of(scenario, act))
+        actions = controls_to_actions(ctrl[:, 0], ctrl[:, 1], ctrl[:, 2], scenario.limits)
+        actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)
 
 
-__all__ = ["NFPolicy", "NFStats"]
+__all__ = ["NFPolicy", "NFStats", "as_batch"]
