@@ -203,7 +203,8 @@ def _arr(x: Any, shape: tuple[int, ...]) -> np.ndarray:
 
 
 def potential_stage(inp: LawInputs, params: NFParams, pairs: np.ndarray | None, active: np.ndarray | None,
-                    sensing_radius: np.ndarray, block: int | None = None) -> PotentialStage:
+                    sensing_radius: np.ndarray, block: int | None = None,
+                    neighbourhood: Neighbourhood | None = None) -> PotentialStage:
     """Stage 1: Phi_i, grad_i Phi_i and dPhi_i/dt (NF_SPEC §2, §3).
 
     Dense blocks (every slot of a copy a candidate, inactive ones masked) when no pairs are
@@ -217,11 +218,15 @@ def potential_stage(inp: LawInputs, params: NFParams, pairs: np.ndarray | None, 
         active: A bool or None: the slots that are aircraft (others are no one's neighbour).
         sensing_radius: A d_s per aircraft (constant within a copy), length.
         block: slots per copy (default: the last axis of A); a raveled (B N,) shape needs it.
+        neighbourhood: a prebuilt dense :class:`Neighbourhood` for exactly these radii, d_s
+            and active slots (a caller's cache); used when the dense layout applies.
     """
     shape = inp.heading.shape
     n = shape[-1] if block is None else int(block)
     dense = pairs is None and params.form == "product" and n <= DENSE_EVAL_MAX_N and len(shape) <= 2 and n == shape[-1]
-    if dense:
+    if dense and neighbourhood is not None and neighbourhood.layout == "dense":
+        nh = neighbourhood
+    elif dense:
         ds = sensing_radius[..., 0] if len(shape) == 2 else sensing_radius[0]
         nh = Neighbourhood.dense(inp.radii, ds, active)
     else:
@@ -537,6 +542,8 @@ def nf_controls(
     active: np.ndarray | None = None,
     sensing_radius: np.ndarray | float | None = None,
     workspace_radius: np.ndarray | float | None = None,
+    neighbourhood: Neighbourhood | None = None,
+    neighbourhood_out: list | None = None,
 ) -> NFControls:
     """The control law (3)–(8) for all aircraft at once, normalised frame (NF_SPEC §4).
 
@@ -573,6 +580,10 @@ def nf_controls(
             (their own outputs are computed but meaningless).
         sensing_radius, workspace_radius: optional A d_s and R_w (constant within a copy),
             overriding ``params``' (length).
+        neighbourhood: optional prebuilt dense :class:`~baselines.nf.potential.Neighbourhood`
+            of these radii, d_s and ``active`` (a cache kept by the caller; see
+            e.g. :class:`~baselines.nf.policy.NFPolicy`).
+        neighbourhood_out: optional list; the :class:`Neighbourhood` used is appended to it.
 
     Returns:
         :class:`NFControls` of shape A. Collided aircraft (Phi = 1) get the controls of
@@ -622,7 +633,9 @@ def nf_controls(
     act = None if active is None else np.broadcast_to(np.asarray(active, dtype=bool), shape).reshape(ash)
     ds = vec(params.sensing_radius if sensing_radius is None else sensing_radius)
 
-    pot = potential_stage(inp, params, pairs, act, ds, block=n)
+    pot = potential_stage(inp, params, pairs, act, ds, block=n, neighbourhood=neighbourhood)
+    if neighbourhood_out is not None:
+        neighbourhood_out.append(pot.nh)
     sp = speed_stage(inp, pot, opt)
     vs = vertical_stage(inp, pot, sp, opt)
     phi_ref, ref_dot = reference_heading_stage(inp, pot, sp, vs.w, params, opt)

@@ -167,6 +167,8 @@ class NFPolicy:
         self._umax, self._wmax, self._c, self._ds, self._rw = z(), z(), z(), z(), z()
         self._rev = np.zeros((b, n), dtype=bool)
         self._prev_phi = np.full((b, n), np.nan)
+        self._nh = None  # cached dense Neighbourhood and the active mask it was built for
+        self._nh_act = None
         self.stats = NFStats(per_aircraft_phi_rise=np.zeros((b, n), np.int64),
                              per_aircraft_reversing=np.zeros((b, n), np.int64))
 
@@ -201,6 +203,7 @@ class NFPolicy:
             self.frames.finish()
             self._sid = sb.scenario_id.copy()
             self._prev_phi[changed] = np.nan
+            self._nh = None
         if age is None:
             return
         spawned = age == 0
@@ -263,11 +266,15 @@ class NFPolicy:
         pos = fr.pos_to(tr.pos)
         goals = fr.pos_to(tr.goal)
         vel = fr.vel_to(tr.vel)
+        nh = self._nh if self._nh is not None and np.array_equal(act, self._nh_act) else None
+        used: list = []
         res = nf_controls(
             pos, tr.heading, vel, goals, tr.goal_heading, self._radii, self._ud, self._climb, self._descent,
             self.base_params, self.options, u_max=self._umax, omega_max=self._wmax, c=self._c, can_reverse=self._rev,
-            active=act, sensing_radius=self._ds, workspace_radius=self._rw,
+            active=act, sensing_radius=self._ds, workspace_radius=self._rw, neighbourhood=nh, neighbourhood_out=used,
         )
+        if nh is None and used[0].layout == "dense":
+            self._nh, self._nh_act = used[0], act.copy()
         u = fr.speed_from(res.u)
         w = fr.vspeed_from(res.w)
         om = fr.rate_from(res.omega)

@@ -258,8 +258,8 @@ def _quotient(N: np.ndarray, B: np.ndarray, collided: np.ndarray, k: float):
 
 
 def assemble(
-    e: np.ndarray,
     q: np.ndarray,
+    goals: np.ndarray,
     jx: np.ndarray,
     jy: np.ndarray,
     rw: np.ndarray,
@@ -271,27 +271,32 @@ def assemble(
     """Phi_i and grad_i Phi_i from G_i and grad_i G_i: the algebra of NF_SPEC §2.8 and §3.1-§3.3.
 
     The one place the goal, workspace, dipole and cooperation terms and the quotient rule are
-    written; both neighbour layouts of :class:`Neighbourhood` call it. Any leading shape
-    (written ``...`` below) is allowed; all arrays broadcast against each other.
+    written; both neighbour layouts of :class:`Neighbourhood` call it. Any aircraft shape A is
+    allowed; all arrays broadcast against each other. Written per component (no (..., 3)
+    broadcasts, whose 3-long inner loops dominate numpy's cost at large batches).
 
     Args:
-        e: (..., 3) q_i - q_id, length. q: (..., 3) positions q_i, length.
-        jx, jy: (...) cos and sin of the goal headings phi_id.
-        rw: (...) R_w - r_i, length (R_w: the workspace ball's radius).
-        G: (...) the collision function G_i. grad_G: (..., 3) grad_i G_i, 1/length.
-        contact: (...) bool, some bhat_ij <= 0 (contact or overlap).
+        q: A + (3,) positions q_i, length. goals: A + (3,) destinations q_id, length.
+        jx, jy: A cos and sin of the goal headings phi_id.
+        rw: A R_w - r_i, length (R_w: the workspace ball's radius).
+        G: A the collision function G_i. grad_G: (3,) + A grad_i G_i (component first), 1/length.
+        contact: A bool, some bhat_ij <= 0 (contact or overlap).
         params: :class:`NFParams` (k, eps_nh, X, Y).
 
     Returns:
-        (phi (...), grad (..., 3), cgp (...), collided (...)): grad_j Phi_i = cgp_i w_ij,
-        where w_ij = (dG_i/dbhat_ij) grad_i bhat_ij is the layout's pair vector; collided =
+        (phi A, grad A + (3,), cgp A, collided A): grad_j Phi_i = cgp_i w_ij, where
+        w_ij = (dG_i/dbhat_ij) grad_i bhat_ij is the layout's pair vector; collided =
         contact or outside the workspace ball (beta0 <= 0), where phi = 1 and grad = cgp = 0.
     """
     k = params.k
-    gamma = np.add.reduce(e * e, -1)
-    p = e[..., 0] * jx + e[..., 1] * jy
+    qc = (q[..., 0], q[..., 1], q[..., 2])
+    ec = tuple(qc[i] - goals[..., i] for i in range(3))
+    ex, ey, ez = ec
+    qx, qy, qz = qc
+    gamma = ex * ex + ey * ey + ez * ez  # the order of np.add.reduce over the last axis
+    p = ex * jx + ey * jy
     H = params.eps_nh + p * p
-    beta0 = rw * rw - np.add.reduce(q * q, -1)
+    beta0 = rw * rw - (qx * qx + qy * qy + qz * qz)
     collided = (beta0 <= 0.0) | contact
     N = gamma
     fp = None
@@ -308,9 +313,16 @@ def assemble(
     hb = H * beta0 * nkc
     cg = -hb if fp is None else B * c * fp - hb  # coefficient of grad G
     # grad = 2 B c e - a Jhat_d + 2 H G nkc q + cg grad G
-    grad = (2.0 * B * c)[..., None] * e + (2.0 * H * G * nkc)[..., None] * q + cg[..., None] * grad_G
-    grad[..., 0] -= a * jx
-    grad[..., 1] -= a * jy
+    c2 = 2.0 * B * c
+    hq = 2.0 * H * G * nkc
+    grad = np.empty(phi.shape + (3,))
+    for i, jc in enumerate((jx, jy, None)):  # the three components
+        t = c2 * ec[i]
+        t += hq * qc[i]
+        t += cg * grad_G[i]
+        if jc is not None:
+            t -= a * jc
+        grad[..., i] = t
     cgp = -cg
     if anyc:
         phi[collided] = 1.0
@@ -329,10 +341,11 @@ class Evaluation(NamedTuple):
         phi: A, Phi_i. grad: A + (3,), grad_i Phi_i, 1/length.
         collided: A bool. G: A, the collision function.
         cgp: A, coefficient of the pair gradients: grad_j Phi_i = cgp_i w_ij (0 where collided).
-        w: the pair vectors w_ij = (dG_i/dbhat_ij) grad_i bhat_ij: dense layout A + (N, 3),
-            sparse layout (M, 3) over the pair list; None when not asked for.
-        x: dense layout only: A + (N,) normalised pair distances (>= 2 on the diagonal and for
-            inactive slots); None otherwise.
+        w: the pair vectors w_ij = (dG_i/dbhat_ij) grad_i bhat_ij: dense layout
+            (3, N_j, N_i) + L (component, neighbour slot j, own slot i, then the leading axes L
+            of A = L + (N,)), sparse layout (M, 3) over the pair list; None when not asked for.
+        x: dense layout only: (N_j, N_i) + L normalised pair distances (>= 2 on the diagonal
+            and for inactive slots); None otherwise.
     """
 
     phi: np.ndarray
@@ -352,7 +365,9 @@ class Neighbourhood:
     * dense: aircraft shape ``(..., N)`` (e.g. (N,) or (B, N)): every slot of the same block
       (copy) is a candidate neighbour; a pair geometry (r_i + r_j)^2, d_s^2 - (r_i + r_j)^2
       with the diagonal and the inactive slots set to (-2, 1), so their x = |d|^2 + 2 >= 2
-      (bhat = 1, zero gradient: exactly no contribution). Product form only.
+      (bhat = 1, zero gradient: exactly no contribution). Product form only. Pair arrays
+      are laid out (N_j, N_i) + blocks, neighbour slot first: the products and sums over j
+      are then elementwise operations over long contiguous rows, in slot order.
     * sparse: aircraft shape ``(n,)``, an ordered pair list (i, j) sorted by i; ``nb`` slots
       per independent block (the RVF's fixed list of the nb - 1 others is per block).
 
@@ -381,16 +396,17 @@ class Neighbourhood:
         out.layout = "dense"
         out.shape = radii.shape
         n = radii.shape[-1]
+        blk = radii.shape[:-1]
         ds = np.asarray(sensing_radius, dtype=np.float64)
-        if ds.ndim:
-            ds = ds[..., None, None]
-        rs = radii[..., :, None] + radii[..., None, :]
+        rT = np.moveaxis(radii, -1, 0)  # (N,) + blocks
+        rs = rT[None] + rT[:, None]  # [j, i] = r_j + r_i
         rs2 = rs * rs
         bs = ds**2 - rs2
-        off = ~np.eye(n, dtype=bool)
+        off = ~np.eye(n, dtype=bool).reshape((n, n) + (1,) * len(blk))
         if valid is not None:
-            off = off & valid[..., None, :]
-        if n > 1 and np.any(bs[np.broadcast_to(off, bs.shape)] <= 0.0):
+            off = off & np.moveaxis(np.asarray(valid, dtype=bool), -1, 0)[:, None]
+        off = np.broadcast_to(off, rs2.shape)
+        if n > 1 and np.any(bs[off] <= 0.0):
             raise ValueError("NFParams.sensing_radius must exceed r_i + r_j for every pair")
         out.rs2 = np.where(off, rs2, -2.0)
         out.bs = np.where(off, bs, 1.0)
@@ -494,40 +510,58 @@ class Neighbourhood:
                               ev.G.reshape(s, n), ev.cgp.reshape(s, n), ev.w, None)
         return self._evaluate_sparse(self_pos, nbr_pos, goals, jx, jy, rw, params, need_pairs)
 
+    def _geometry(self, ndim_lead: int) -> tuple[np.ndarray, np.ndarray]:
+        """rs2, bs reshaped to broadcast against (N_j, N_i) + L, L with ``ndim_lead`` axes."""
+        extra = ndim_lead - (len(self.shape) - 1)
+        if extra == 0:
+            return self.rs2, self.bs
+        shp = self.rs2.shape[:2] + (1,) * extra + self.rs2.shape[2:]
+        return self.rs2.reshape(shp), self.bs.reshape(shp)
+
     def _evaluate_dense(self, self_pos, nbr_pos, goals, jx, jy, rw, params, need_pairs) -> Evaluation:
         if params.form != "product":
             raise ValueError("the dense layout supports only NFParams.form 'product'")
-        d = self_pos[..., :, None, :] - nbr_pos[..., None, :, :]  # A + (N, 3)
-        x = (np.add.reduce(d * d, -1) - self.rs2) / self.bs  # diagonal and inactive: >= 2
-        contact = np.minimum.reduce(x, -1) <= 0.0
+        rs2, bs = self._geometry(self_pos.ndim - 2)
+        # per-component pair differences, [j, i, ...] = q_i - q_j, (N_j, N_i) + L
+        d = [np.moveaxis(self_pos[..., c], -1, 0)[None] - np.moveaxis(nbr_pos[..., c], -1, 0)[:, None]
+             for c in range(3)]
+        x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - rs2) / bs  # diagonal and inactive: >= 2
+        if x.min() <= 0.0:
+            contact = np.moveaxis(np.minimum.reduce(x, 0) <= 0.0, 0, -1)
+        else:
+            contact = np.zeros(self_pos.shape[:-1], dtype=bool)
         # x < 0 only on rows of collided aircraft, which are overwritten: clip at 1 only
         om = 1.0 - np.minimum(x, 1.0)
         om2 = om * om
         bh = 1.0 - om2 * om  # S(x)
-        spd = 6.0 * om2 / self.bs  # S'(x) * 2 / bs
-        # leave-one-out products along j (division-free prefix/suffix products)
-        nn = bh.shape[-1]
-        pre = np.empty(bh.shape[:-1] + (nn + 1,))
-        pre[..., 0] = 1.0
-        np.multiply.accumulate(bh, -1, out=pre[..., 1:])
+        spd = 6.0 * om2 / bs  # S'(x) * 2 / bs
+        # leave-one-out products along j (division-free prefix/suffix products, in slot order)
+        nn = bh.shape[0]
+        pre = np.empty((nn + 1,) + bh.shape[1:])
+        pre[0] = 1.0
+        np.multiply.accumulate(bh, 0, out=pre[1:])
         suf = np.empty(bh.shape)
-        suf[..., -1] = 1.0
+        suf[-1] = 1.0
         if nn > 1:
-            np.multiply.accumulate(bh[..., :0:-1], -1, out=suf[..., -2::-1])
-        G = pre[..., -1]
-        wl = pre[..., :-1] * suf * spd  # (dG_i/dbhat_ij) S'(x_ij) 2 / bs
-        w3 = wl[..., None] * d  # (dG_i/dbhat_ij) grad_i bhat_ij
-        grad_G = np.add.reduce(w3, -2)
-        phi, grad, cgp, col = assemble(self_pos - goals, self_pos, jx, jy, rw, G, grad_G, contact, params)
+            np.multiply.accumulate(bh[:0:-1], 0, out=suf[-2::-1])
+        G = np.moveaxis(pre[-1], 0, -1).copy()
+        wl = pre[:-1] * suf * spd  # (dG_i/dbhat_ij) S'(x_ij) 2 / bs
+        w3 = np.empty((3,) + wl.shape)
+        gG = np.empty((3,) + wl.shape[1:])
+        for c in range(3):  # the three components
+            np.multiply(wl, d[c], out=w3[c])  # (dG_i/dbhat_ij) grad_i bhat_ij
+            np.add.reduce(w3[c], 0, out=gG[c])  # sum over j, in slot order
+        grad_G = np.moveaxis(gG, 1, -1).copy()  # (3,) + A
+        phi, grad, cgp, col = assemble(self_pos, goals, jx, jy, rw, G, grad_G, contact, params)
         return Evaluation(phi, grad, col, G, cgp, w3 if need_pairs else None, x)
 
     def _evaluate_sparse(self, self_pos, nbr_pos, goals, jx, jy, rw, params, need_pairs) -> Evaluation:
         n = self_pos.shape[0]
         m = self.pi.shape[0]
         if not m:
-            grad_G = np.zeros((n, 3))
-            phi, grad, cgp, col = assemble(self_pos - goals, self_pos, jx, jy, rw, np.ones(n), grad_G,
-                                           np.zeros(n, dtype=bool), params)
+            grad_G = np.zeros((3, n))
+            phi, grad, cgp, col = assemble(self_pos, goals, jx, jy, rw, np.ones(n), grad_G, np.zeros(n, dtype=bool),
+                                           params)
             return Evaluation(phi, grad, col, np.ones(n), cgp, np.zeros((0, 3)) if need_pairs else None, None)
         pi = self.pi
         d = self_pos.take(pi, 0) - nbr_pos.take(self.pj, 0)
@@ -554,10 +588,10 @@ class Neighbourhood:
             G, dGd = _rvf_dense(Bd, params.lam, params.h)
             loo = dGd[pi, col]
         w = (loo * sp)[:, None] * d  # (dG_i/dbhat_ij) grad_i bhat_ij
-        grad_G = np.empty((n, 3))
+        grad_G = np.empty((3, n))
         for c in range(3):  # the three components (bincount is 1-D)
-            grad_G[:, c] = np.bincount(pi, w[:, c], n)
-        phi, grad, cgp, col = assemble(self_pos - goals, self_pos, jx, jy, rw, G, grad_G, contact, params)
+            grad_G[c] = np.bincount(pi, w[:, c], n)
+        phi, grad, cgp, col = assemble(self_pos, goals, jx, jy, rw, G, grad_G, contact, params)
         return Evaluation(phi, grad, col, G, cgp, w if need_pairs else None, None)
 
     def grad_pairs(self, ev: Evaluation) -> np.ndarray:
@@ -573,8 +607,12 @@ class Neighbourhood:
         Returns:
             A, 1/time.
         """
-        if self.layout == "dense":
-            return ev.cgp * np.einsum("...ijk,...jk->...i", ev.w, vel)
+        if self.layout == "dense":  # sum over j in slot order of w_ij . v_j
+            w = ev.w
+            t = w[0] * np.moveaxis(vel[..., 0], -1, 0)[:, None]
+            t += w[1] * np.moveaxis(vel[..., 1], -1, 0)[:, None]
+            t += w[2] * np.moveaxis(vel[..., 2], -1, 0)[:, None]
+            return ev.cgp * np.moveaxis(np.add.reduce(t, 0), 0, -1)
         n = self.shape[0]
         if not self.pi.shape[0]:
             return np.zeros(n)
@@ -590,9 +628,11 @@ class Neighbourhood:
         if self.layout == "sparse":
             return np.stack([self.pi, self.pj], axis=1), self.rs2
         n = self.shape[-1]
-        rs2 = np.broadcast_to(self.rs2, tuple(self.shape[:-1]) + (n, n)).reshape(-1, n, n)
-        k, i, j = np.nonzero(rs2 != -2.0)  # the mask value (a real (r_i + r_j)^2 is > 0)
-        return np.stack([k * n + i, k * n + j], axis=1).astype(np.int64), rs2[k, i, j]
+        rs2 = np.moveaxis(self.rs2.reshape(n, n, -1), -1, 0)  # (blocks, j, i)
+        k, j, i = np.nonzero(rs2 != -2.0)  # the mask value (a real (r_i + r_j)^2 is > 0)
+        order = np.lexsort((j, i, k))  # by block, then i, then j
+        k, j, i = k[order], j[order], i[order]
+        return np.stack([k * n + i, k * n + j], axis=1).astype(np.int64), rs2[k, j, i]
 
 
 def block_pairs(pos: np.ndarray, radius: np.ndarray | float, valid: np.ndarray | None = None) -> np.ndarray:
@@ -697,8 +737,10 @@ def potential(
     if dense:
         nh = Neighbourhood.dense(radii, params.sensing_radius)
         ev = nh.evaluate(pos, pos, goals, jx, jy, rw, params)
-        i, j = np.nonzero(ev.x < 1.0)
-        gp = ev.cgp.take(i)[:, None] * ev.w[i, j]
+        j, i = np.nonzero(ev.x < 1.0)
+        order = np.lexsort((j, i))
+        i, j = i[order], j[order]
+        gp = ev.cgp.take(i)[:, None] * ev.w[:, j, i].T
         pairs = np.stack([i, j], axis=1).astype(np.int64)
         return Potential(phi=ev.phi, grad_self=ev.grad, pairs=pairs, grad_pairs=gp, collided=ev.collided, G=ev.G)
     if pairs is None:
