@@ -2,7 +2,8 @@
 
 Every number comes from :meth:`nfair_env.env.NfairParallelEnv.episode_metrics`, computed by
 the env from the trajectories, never by the policy. Policies: "nf" (the paper's law,
-faithful), "nf-forward" (NF_SPEC §9.1's forward-flight variant), "direct" (direct to goal,
+faithful), "nf-forward" (NF_SPEC §9.1's forward-flight variant), "nf-aircraft" (the faithful
+law with the turn-to-descend rule for aircraft that cannot reverse), "direct" (direct to goal,
 no avoidance), or a path to a saved model (``DIR/model.zip``, see :mod:`training.models`).
 """
 
@@ -32,15 +33,15 @@ TABLE_METRICS: list[tuple[str, str]] = [
 
 
 def make_policy(spec: str):
-    """A policy from a name ("nf", "nf-forward", "direct") or a saved-model path."""
+    """A policy from a name ("nf", "nf-forward", "nf-aircraft", "direct") or a saved-model path."""
     if spec == "nf":
         from baselines.nf_controller import NFPolicy
 
         return NFPolicy()
-    if spec == "nf-forward":
+    if spec in ("nf-forward", "nf-aircraft"):
         from baselines.nf_controller import NFOptions, NFPolicy
 
-        return NFPolicy(options=NFOptions(law="forward"))
+        return NFPolicy(options=NFOptions(law=spec[3:]))
     if spec == "direct":
         from baselines.direct import DirectPolicy
 
@@ -52,7 +53,7 @@ def make_policy(spec: str):
         from .models import load_policy
 
         return load_policy(p)
-    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'direct' or a path to a saved model .zip, got {spec!r}")
+    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'nf-aircraft', 'direct' or a path to a saved model .zip, got {spec!r}")
 
 
 #: Env settings that are part of a learned policy's interface (decision rate, observation).

@@ -32,6 +32,11 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
     "encounters-atc": (SuiteEntry("head_on_atc", (10000,)), SuiteEntry("crossing_atc", (10000,))),
     # the paper's frame: random 5-aircraft batches like NF_SPEC §9
     "paper-random5": (SuiteEntry("random", tuple(range(10000, 10020)), {"n_aircraft": 5}),),
+    # harder: 20 aircraft in ATC units at 20 aircraft per 10,000 NM^2
+    "atc20": (SuiteEntry("random_atc", tuple(range(10000, 10020)), {"n_aircraft": 20, "density": 20.0}),),
+    # N aircraft on a 40 NM circle, each to its antipode (deterministic geometry: one seed)
+    "circle-atc10": (SuiteEntry("circle_atc", (10000,), {"n_aircraft": 10}),),
+    "circle-atc20": (SuiteEntry("circle_atc", (10000,), {"n_aircraft": 20}),),
 }
 
 

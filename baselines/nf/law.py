@@ -12,13 +12,14 @@ stages, each a function of its own:
 4. the reference heading (:func:`reference_heading_stage`, (8), §4.8–§4.9): the blended
    heading of sgn(p) grad_h Phi and its rate from a central directional difference;
 5. the heading law (:func:`heading_stage`, (7)), with the omega cap;
-6. where Phi_i = 1 (the law is undefined), the rule of ``options.collided_mode``
+6. the "aircraft" law only: the turn-to-descend rule (:func:`turn_to_descend_stage`);
+7. where Phi_i = 1 (the law is undefined), the rule of ``options.collided_mode``
    (:func:`collided_stage`).
 
 Arrays have an "aircraft shape" A: (N,) for one traffic, (B, N) for B independent copies
 (neighbours only within a copy). Every stage but the first is elementwise over A.
 
-Two laws (``NFOptions.law``):
+Three laws (``NFOptions.law``):
 
 * ``"faithful"`` (default): the paper's law as written. u = -sgn(P) |u|, so the aircraft
   reverses (u < 0) whenever the heading is more than 90 deg off the descent direction, and it
@@ -35,6 +36,16 @@ Two laws (``NFOptions.law``):
   (``forward_fallback="neighbours"``, §9.1's suggested safeguard; off by default), and an
   aircraft that cannot reverse (u_min > 0, ``can_reverse``) flies forward everywhere, inside
   the target cylinder too.
+* ``"aircraft"`` [OURS]: the faithful law plus the **turn-to-descend rule** for aircraft that
+  cannot reverse (u_min > 0): where the faithful law asks for u < 0 (the heading is more
+  than 90 deg off the descent direction -grad_h Phi, which includes flying past the target
+  plane), the aircraft flies at u_min and turns at its turn-rate limit (``omega_max``)
+  towards the heading of -grad_h Phi, the shorter way round, instead of flying straight on
+  at u_min with the heading law's switch holding omega at 0 (what clipping the faithful
+  law's command does: the aircraft then recedes from its goal until it leaves the workspace
+  or the episode ends). The vertical speed is the faithful law's. Elsewhere, and for
+  aircraft that can reverse, it is the faithful law exactly. Like the forward law it gives up
+  the per-aircraft Phi decrease while it turns (P u > 0 at u_min > 0).
 
 Where Phi_i = 1 (the law is undefined: contact of the NF spheres, e.g. a loss of separation
 in the SI frame) the aircraft flies straight away from the contact (``collided_mode``).
@@ -67,7 +78,8 @@ class NFControls:
         case2: A bool, second case of (5a) (|u| raised above U).
         u_capped: A bool, the u_max guard of case 2 was hit.
         omega_capped: A bool, |omega| was cut to omega_max.
-        reversing: A bool, u < 0.
+        reversing: A bool, the law asked for u < 0 (for the "aircraft" law: before the
+            turn-to-descend rule, which then flies u_min > 0 instead).
         collided: A bool, Phi_i = 1 (contact or outside the workspace ball): the controls
             are those of ``options.collided_mode``.
         sigma_phi, sigma_n, sigma_alpha: A the switches (3), (4) and sigma_alpha.
@@ -78,6 +90,7 @@ class NFControls:
         phi_ref_dot: A its rate from the stencil, rad/time.
         phi_dot_estimate: A velocity-weighted Phi_i rate predicted by the law,
             P u + Phi_z w + dPhi/dt, 1/time.
+        turning: A bool, the turn-to-descend rule set the controls ("aircraft" law).
     """
 
     u: np.ndarray
@@ -100,6 +113,7 @@ class NFControls:
     phi_ref: np.ndarray
     phi_ref_dot: np.ndarray
     phi_dot_estimate: np.ndarray
+    turning: np.ndarray
 
     def as_array(self) -> np.ndarray:
         """A + (3,) [u, w, omega]."""
@@ -451,6 +465,31 @@ def heading_stage(inp: LawInputs, phi_ref: np.ndarray, ref_dot: np.ndarray, opt:
     return omega, omega_capped
 
 
+def turn_to_descend_stage(inp: LawInputs, pot: PotentialStage, u: np.ndarray, omega: np.ndarray,
+                          omega_capped: np.ndarray, u_min: np.ndarray):
+    """Stage 6 ("aircraft" law): the turn-to-descend rule [OURS].
+
+    Where the faithful law asks for u < 0 and the aircraft cannot reverse: u = u_min and
+    omega = +-omega_max (``inp.wcap``) towards the heading of -grad_h Phi, the shorter way
+    (counter-clockwise when exactly opposite). Elsewhere unchanged.
+
+    Args:
+        u_min: A minimum speeds (> 0 where the rule applies), length/time.
+
+    Returns:
+        (u, omega, omega_capped, turning), shape A.
+    """
+    turning = (u < 0.0) & ~inp.cr
+    if not turning.any():
+        return u, omega, omega_capped, turning
+    g = pot.ev.grad
+    psi = np.arctan2(-g[..., 1], -g[..., 0])
+    side = np.copysign(1.0, wrap_angle(psi - inp.heading) + 0.0)
+    u = np.where(turning, u_min, u)
+    omega = np.where(turning, side * inp.wcap, omega)
+    return u, omega, omega_capped | turning, turning
+
+
 def _escape(col, pos, heading, pairs, rs2, rw, ud, can_reverse, a_c, a_d, wcap):
     """Escape controls (flat arrays, (n,)) for aircraft with Phi = 1 [OURS, not in the paper]:
     move straight away from the contacts.
@@ -544,6 +583,7 @@ def nf_controls(
     workspace_radius: np.ndarray | float | None = None,
     neighbourhood: Neighbourhood | None = None,
     neighbourhood_out: list | None = None,
+    u_min: np.ndarray | float | None = None,
 ) -> NFControls:
     """The control law (3)–(8) for all aircraft at once, normalised frame (NF_SPEC §4).
 
@@ -584,6 +624,8 @@ def nf_controls(
             of these radii, d_s and ``active`` (a cache kept by the caller; see
             e.g. :class:`~baselines.nf.policy.NFPolicy`).
         neighbourhood_out: optional list; the :class:`Neighbourhood` used is appended to it.
+        u_min: A minimum speeds, length/time: required by the "aircraft" law (with
+            ``omega_max`` or ``options.omega_max``), the speed of its turn-to-descend rule.
 
     Returns:
         :class:`NFControls` of shape A. Collided aircraft (Phi = 1) get the controls of
@@ -641,6 +683,11 @@ def nf_controls(
     phi_ref, ref_dot = reference_heading_stage(inp, pot, sp, vs.w, params, opt)
     omega, omega_capped = heading_stage(inp, phi_ref, ref_dot, opt)
     u, w = sp.u, vs.w
+    turning = np.zeros(u.shape, dtype=bool)
+    if opt.law == "aircraft":
+        if u_min is None or inp.wcap is None:
+            raise ValueError("NFOptions.law 'aircraft' needs u_min and omega_max (the aircraft's limits)")
+        u, omega, omega_capped, turning = turn_to_descend_stage(inp, pot, u, omega, omega_capped, vec(u_min))
     case2, u_capped = sp.case2, sp.u_capped
     col = pot.ev.collided
     if col.any():
@@ -651,12 +698,12 @@ def nf_controls(
     g = pot.ev.grad
     out = NFControls(
         u=u, w=w, omega=omega, phi=pot.ev.phi, grad=g, dphidt=pot.dphidt, case2=case2, u_capped=u_capped,
-        omega_capped=omega_capped, reversing=u < 0.0, collided=col, sigma_phi=vs.sigma_phi, sigma_n=vs.sigma_n,
+        omega_capped=omega_capped, reversing=(u < 0.0) | (turning & ~col), collided=col, sigma_phi=vs.sigma_phi, sigma_n=vs.sigma_n,
         sigma_alpha=vs.sigma_alpha, U=sp.U, P=sp.P, alpha_nh=sp.alpha_nh, phi_ref=phi_ref, phi_ref_dot=ref_dot,
-        phi_dot_estimate=sp.P * u + g[..., 2] * w + pot.dphidt,
+        phi_dot_estimate=sp.P * u + g[..., 2] * w + pot.dphidt, turning=turning & ~col,
     )
     return out.reshape(shape) if flat else out
 
 
 __all__ = ["NFControls", "nf_controls", "potential_stage", "speed_stage", "vertical_stage", "reference_heading_stage",
-           "heading_stage", "collided_stage", "reference_heading", "forward_mask", "LawInputs"]
+           "heading_stage", "turn_to_descend_stage", "collided_stage", "reference_heading", "forward_mask", "LawInputs"]

@@ -21,7 +21,7 @@ import numpy as np
 #: Forms of the collision function G_i (NF_SPEC §2.4).
 FORMS = ("product", "rvf")
 #: Control laws (see :class:`NFOptions`).
-LAWS = ("faithful", "forward")
+LAWS = ("faithful", "forward", "aircraft")
 #: Reference-heading regularisations near rho = 0 (NF_SPEC §4.8).
 BLENDS = ("vector", "angle")
 #: Forward-law fallbacks (NF_SPEC §9.1).
@@ -61,7 +61,9 @@ class NFOptions:
     """Options of the control law, all in the normalised frame (NF_SPEC §4, §6.1).
 
     Attributes:
-        law: "faithful" (the paper's law, default) or "forward" (NF_SPEC §9.1).
+        law: "faithful" (the paper's law, default), "forward" (NF_SPEC §9.1) or "aircraft"
+            (the faithful law with the turn-to-descend rule for aircraft that cannot reverse:
+            see :mod:`baselines.nf.law`).
         epsilon: epsilon > 0 of (3) and (5a), 1/length (U epsilon is 1/time).
         epsilon_schedule: use epsilon_i = epsilon * min(1, ||q_i - q_id|| / c) (§4.7), which
             removes the terminal chattering that a large constant epsilon causes.

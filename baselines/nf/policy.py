@@ -38,6 +38,7 @@ class NFStats:
         case2: second case of (5a). u_capped: the u_max guard hit.
         omega_capped: |omega| cut to the law's or the aircraft's omega_max.
         reversing: the law asked for u < 0. reverse_clipped: ... and u_min > 0 clipped it.
+        turn_to_descend: ... and the "aircraft" law's turn-to-descend rule flew u_min instead.
         limit_clipped: any control changed by the aircraft limits (clip_controls).
         collided: Phi_i = 1 (contact or outside the workspace ball) seen by the law.
         phi_rise: en-route agent-steps (farther than 2c from the goal) where Phi_i rose by
@@ -53,6 +54,7 @@ class NFStats:
     omega_capped: int = 0
     reversing: int = 0
     reverse_clipped: int = 0
+    turn_to_descend: int = 0
     limit_clipped: int = 0
     collided: int = 0
     phi_rise: int = 0
@@ -71,7 +73,8 @@ class NFStats:
         """Each count divided by ``agent_steps``."""
         n = max(self.agent_steps, 1)
         keys = (
-            "case2", "u_capped", "omega_capped", "reversing", "reverse_clipped", "limit_clipped", "collided", "phi_rise",
+            "case2", "u_capped", "omega_capped", "reversing", "reverse_clipped", "turn_to_descend", "limit_clipped",
+            "collided", "phi_rise",
         )
         return {k: getattr(self, k) / n for k in keys}
 
@@ -164,7 +167,7 @@ class NFPolicy:
         self.frames = NFFrameBatch(b)
         z = lambda: np.zeros((b, n))  # noqa: E731
         self._radii, self._ud, self._climb, self._descent = z(), z(), z(), z()
-        self._umax, self._wmax, self._c, self._ds, self._rw = z(), z(), z(), z(), z()
+        self._umax, self._wmax, self._c, self._ds, self._rw, self._umin = z(), z(), z(), z(), z(), z()
         self._rev = np.zeros((b, n), dtype=bool)
         self._prev_phi = np.full((b, n), np.nan)
         self._nh = None  # cached dense Neighbourhood and the active mask it was built for
@@ -186,6 +189,7 @@ class NFPolicy:
         self._climb[b] = frame.angle_to(lim.climb_limit)
         self._descent[b] = frame.angle_to(lim.descent_limit)
         self._umax[b] = frame.speed_to(lim.u_max)
+        self._umin[b] = frame.speed_to(lim.u_min)
         self._wmax[b] = frame.rate_to(lim.omega_max)
         self._rev[b] = lim.u_min < 0
         self._c[b] = float(frame.length_to(sc.target_radius))
@@ -272,6 +276,7 @@ class NFPolicy:
             pos, tr.heading, vel, goals, tr.goal_heading, self._radii, self._ud, self._climb, self._descent,
             self.base_params, self.options, u_max=self._umax, omega_max=self._wmax, c=self._c, can_reverse=self._rev,
             active=act, sensing_radius=self._ds, workspace_radius=self._rw, neighbourhood=nh, neighbourhood_out=used,
+            u_min=self._umin,
         )
         if nh is None and used[0].layout == "dense":
             self._nh, self._nh_act = used[0], act.copy()
@@ -300,7 +305,8 @@ class NFPolicy:
         st.u_capped += count(res.u_capped)
         st.omega_capped += count(res.omega_capped | (np.abs(oc) < np.abs(om) * (1 - 1e-12)))
         st.reversing += count(res.reversing)
-        st.reverse_clipped += count(res.reversing & (lim.u_min > 0))
+        st.reverse_clipped += count((res.u < 0.0) & (lim.u_min > 0))
+        st.turn_to_descend += count(res.turning)
         tol = 1e-12 * np.maximum(np.abs(lim.u_max), 1.0)
         changed = (np.abs(uc - u) > tol) | (np.abs(wc - w) > tol) | (np.abs(oc - om) > 1e-12)
         st.limit_clipped += count(changed)
