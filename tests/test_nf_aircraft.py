@@ -105,3 +105,26 @@ def test_seed_10002_aircraft_0_arrives():
     assert not out["faithful"].arrived[0]
     assert out["aircraft"].arrived[0] and out["aircraft"].arrival_rate == 1.0
     assert out["aircraft"].los_count == 0 and out["aircraft"].collisions == 0
+
+
+def test_atc_preset_uses_its_own_sensing_radius():
+    import nfair_env
+    from baselines.nf import ATC_PRESET_SENSING_RADIUS, nf_aircraft_atc
+    from training.evaluate import make_policy
+
+    pol = make_policy("nf-aircraft-atc")
+    assert pol.options.law == "aircraft" and pol.name == "nf_aircraft_atc"
+    assert ATC_PRESET_SENSING_RADIUS == pytest.approx(20 * 1852.0)
+    env = nfair_env.parallel_env(scenario="random_atc", n_aircraft=5)
+    env.reset(seed=20000)
+    pol.reset(env)
+    assert pol.params.sensing_radius == pytest.approx(pol.frame.length_to(ATC_PRESET_SENSING_RADIUS))
+    # the same as the aircraft law run in an env whose sensing radius is 20 NM
+    env2 = nfair_env.parallel_env(scenario="random_atc", n_aircraft=5, sensing_radius=ATC_PRESET_SENSING_RADIUS)
+    env2.reset(seed=20000)
+    ref = NFPolicy(NFOptions(law="aircraft"))
+    ref.reset(env2)
+    np.testing.assert_array_equal(pol.controls(env.traffic, env.scenario), ref.controls(env2.traffic, env2.scenario))
+    assert nf_aircraft_atc().sensing_radius == ATC_PRESET_SENSING_RADIUS
+    with pytest.raises(ValueError, match="sensing_radius"):
+        NFPolicy(sensing_radius=-1.0)

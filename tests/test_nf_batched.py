@@ -63,7 +63,7 @@ def _advance(tr: Traffic, ctrl: np.ndarray, dt: float) -> None:
 
 
 @pytest.mark.parametrize("name, kw", SCENARIOS)
-@pytest.mark.parametrize("law", ["faithful", "forward"])
+@pytest.mark.parametrize("law", ["faithful", "forward", "aircraft"])
 def test_batched_nf_equals_single_along_a_trajectory(name, kw, law):
     scs = _scenarios(name, kw, range(100, 100 + B))
     sb = ScenarioBatch.from_scenarios(scs)

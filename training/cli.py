@@ -1,6 +1,6 @@
 """The ``nfair`` command line.
 
-    nfair evaluate --policy nf|nf-forward|nf-aircraft|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
+    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
                    --episodes E --seed S --out DIR
     nfair reproduce paper --out DIR
     nfair train --algo ppo|sac [--residual] --scenario NAME --timesteps T --seed S --out DIR [--resume]
@@ -104,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="command", required=True)
 
     e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
-    e.add_argument("--policy", required=True, help="nf | nf-forward | nf-aircraft | direct | path to a saved model.zip")
+    e.add_argument("--policy", required=True, help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip")
     e.add_argument("--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)")
     e.add_argument("--suite", default=None, help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)")
     e.add_argument("--max-episodes", type=int, default=None, help="with --suite: at most this many seeds per entry")

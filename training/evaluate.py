@@ -3,7 +3,8 @@
 Every number comes from :meth:`nfair_env.env.NfairParallelEnv.episode_metrics`, computed by
 the env from the trajectories, never by the policy. Policies: "nf" (the paper's law,
 faithful), "nf-forward" (NF_SPEC §9.1's forward-flight variant), "nf-aircraft" (the faithful
-law with the turn-to-descend rule for aircraft that cannot reverse), "direct" (direct to goal,
+law with the turn-to-descend rule for aircraft that cannot reverse), "nf-aircraft-atc" (that law
+with the ATC preset chosen on the validation seeds atc5-val: d_s = 20 NM), "direct" (direct to goal,
 no avoidance), or a path to a saved model (``DIR/model.zip``, see :mod:`training.models`).
 """
 
@@ -33,7 +34,8 @@ TABLE_METRICS: list[tuple[str, str]] = [
 
 
 def make_policy(spec: str):
-    """A policy from a name ("nf", "nf-forward", "nf-aircraft", "direct") or a saved-model path."""
+    """A policy from a name ("nf", "nf-forward", "nf-aircraft", "nf-aircraft-atc", "direct") or a
+    saved-model path."""
     if spec == "nf":
         from baselines.nf_controller import NFPolicy
 
@@ -42,6 +44,10 @@ def make_policy(spec: str):
         from baselines.nf_controller import NFOptions, NFPolicy
 
         return NFPolicy(options=NFOptions(law=spec[3:]))
+    if spec == "nf-aircraft-atc":
+        from baselines.nf import nf_aircraft_atc
+
+        return nf_aircraft_atc()
     if spec == "direct":
         from baselines.direct import DirectPolicy
 
@@ -53,7 +59,7 @@ def make_policy(spec: str):
         from .models import load_policy
 
         return load_policy(p)
-    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'nf-aircraft', 'direct' or a path to a saved model .zip, got {spec!r}")
+    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'nf-aircraft', 'nf-aircraft-atc', 'direct' or a path to a saved model .zip, got {spec!r}")
 
 
 #: Env settings that are part of a learned policy's interface (decision rate, observation).

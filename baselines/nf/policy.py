@@ -121,6 +121,9 @@ class NFPolicy:
         use_scenario_sensing: take d_s from the scenario (``scenario.sensing_radius``, or the
             batch's ``sensing_radius``, which is the env config's when set).
         phi_rise_tol: tolerance of the Phi-rise counter.
+        sensing_radius: the NF's own d_s in the scenarios' length units, for every copy
+            (overrides the scenario's and the env's; the env's observations keep theirs);
+            ``None``: see ``use_scenario_sensing``.
 
     Attributes:
         stats: :class:`NFStats`.
@@ -138,7 +141,11 @@ class NFPolicy:
         radius: str = "auto",
         use_scenario_sensing: bool = True,
         phi_rise_tol: float = 1e-9,
+        sensing_radius: float | None = None,
     ) -> None:
+        if sensing_radius is not None and not (np.isfinite(sensing_radius) and sensing_radius > 0):
+            raise ValueError(f"sensing_radius must be None or a finite number > 0, got {sensing_radius!r}")
+        self.sensing_radius = None if sensing_radius is None else float(sensing_radius)
         if radius not in ("auto", "collision", "separation"):
             raise ValueError(f"radius must be 'auto', 'collision' or 'separation', got {radius!r}")
         self.options = options if options is not None else NFOptions()
@@ -193,7 +200,10 @@ class NFPolicy:
         self._wmax[b] = frame.rate_to(lim.omega_max)
         self._rev[b] = lim.u_min < 0
         self._c[b] = float(frame.length_to(sc.target_radius))
-        self._ds[b] = float(frame.length_to(sensing_radius)) if self.use_scenario_sensing else self.base_params.sensing_radius
+        if self.sensing_radius is not None:
+            sensing_radius = self.sensing_radius
+        self._ds[b] = (float(frame.length_to(sensing_radius)) if self.use_scenario_sensing or self.sensing_radius is not None
+                       else self.base_params.sensing_radius)
         self._rw[b] = frame.workspace_radius
 
     def _sync(self, sb: ScenarioBatch, age: np.ndarray | None) -> None:
@@ -223,7 +233,7 @@ class NFPolicy:
         self.stats = NFStats(per_aircraft_phi_rise=np.zeros(scenario.n_aircraft, np.int64),
                              per_aircraft_reversing=np.zeros(scenario.n_aircraft, np.int64))
         self.params = replace(self.base_params, workspace_radius=float(self._rw[0, 0]),
-                              **({"sensing_radius": float(self._ds[0, 0])} if self.use_scenario_sensing else {}))
+                              sensing_radius=float(self._ds[0, 0]))
 
     @property
     def frame(self) -> NFFrame | None:
@@ -344,4 +354,19 @@ class NFPolicy:
         return actions_dict(env, actions)
 
 
-__all__ = ["NFPolicy", "NFStats", "as_batch"]
+#: The ATC preset's NF sensing radius, m (20 NM), chosen on the validation seeds atc5-val
+#: (``benchmarks/nf_sensitivity.py``: d_s in {20, 30, 40} NM x epsilon in {5e-4, 1e-3, 2e-3},
+#: the aircraft law; 20 NM gave the best path efficiency at arrival 1.0 and 0 LoS).
+ATC_PRESET_SENSING_RADIUS = 20 * 1852.0
+
+
+def nf_aircraft_atc() -> NFPolicy:
+    """``--policy nf-aircraft-atc``: the "aircraft" law with the NF's own sensing radius set
+    to 20 NM (:data:`ATC_PRESET_SENSING_RADIUS`; the env's observations keep theirs), the
+    other options at their defaults. For ATC-unit (SI) scenarios; chosen on atc5-val."""
+    pol = NFPolicy(NFOptions(law="aircraft"), sensing_radius=ATC_PRESET_SENSING_RADIUS)
+    pol.name = "nf_aircraft_atc"
+    return pol
+
+
+__all__ = ["NFPolicy", "NFStats", "as_batch", "nf_aircraft_atc", "ATC_PRESET_SENSING_RADIUS"]
