@@ -77,16 +77,19 @@ def clip_controls(
 
 
 def actions_to_controls(actions: np.ndarray, limits: AircraftLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Map actions (N, 3) in [-1, 1] onto feasible controls (u, w, omega), each (N,).
+    """Map actions (..., N, 3) in [-1, 1] onto feasible controls (u, w, omega), each (..., N).
+
+    ``limits`` may be an :class:`AircraftLimits` (N,) or a batched
+    :class:`~nfair_env.sim.state.BatchLimits` (B, N).
 
     Values outside [-1, 1] are clipped first. See the module docstring for the map.
     """
     a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-    a0, a1 = a[:, 0], a[:, 1]
+    a0, a1 = a[..., 0], a[..., 1]
     u = limits.u_desired + a0 * np.where(a0 >= 0, limits.u_max - limits.u_desired, limits.u_desired - limits.u_min)
     alpha = a1 * np.where(a1 >= 0, limits.climb_limit, -limits.descent_limit)
     w = np.tan(alpha) * np.abs(u)
-    omega = a[:, 2] * limits.omega_max
+    omega = a[..., 2] * limits.omega_max
     return u, w, omega
 
 

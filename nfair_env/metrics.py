@@ -80,86 +80,120 @@ class EpisodeMetrics:
 
 
 class MetricsAccumulator:
-    """Accumulates the episode's scores substep by substep, for N slots."""
+    """Accumulates the episode scores of B copies x N slots, substep by substep.
 
-    def __init__(self, start_pos: np.ndarray, goal_pos: np.ndarray, u_desired: np.ndarray) -> None:
-        n = start_pos.shape[0]
-        self.n = n
-        self.start = np.array(start_pos, dtype=float)
-        self.arrival_pos = np.full_like(self.start, np.nan)
-        self.u_desired = u_desired
-        self.path_length = np.zeros(n)
-        self.time_flown = np.zeros(n)
-        self.level_time = np.zeros(n)
-        self.effort = np.zeros((n, 3))
-        self.arrival_time = np.full(n, np.nan)
-        self.arrived = np.zeros(n, bool)
-        self.collided = np.zeros(n, bool)
-        self.left = np.zeros(n, bool)
-        self.min_sep = SEPARATION_CAP
-        self.los_keys = np.zeros(0, dtype=np.int64)
-        self.los_count = 0
-        self.los_seconds = 0.0
-        self.worst_intrusion = 0.0
-        self.collisions = 0
-        self.limit_violations = 0
-        self.steps = 0
-        self.time = 0.0
+    Every field has a leading batch axis; :meth:`reset_copies` starts new episodes in some
+    copies, :meth:`finish` turns one copy's row into an :class:`EpisodeMetrics`.
 
-    def add_motion(self, moved: np.ndarray, flying: np.ndarray, u, w, omega, dt: float, level_tol: float) -> None:
-        """Per-substep motion of the flying slots.
+    Attributes (B copies, N slots):
+        start, arrival_pos: (B, N, 3). path_length, time_flown, level_time: (B, N).
+        effort: (B, N, 3) integrated |omega|, |w|, |u - u_d|. arrival_time: (B, N).
+        arrived, collided, left: (B, N) bool. min_sep, los_seconds, worst_intrusion, time: (B,).
+        los_count, collisions, limit_violations, steps: (B,) int64.
+        los_prev: (B, N, N) bool, pairs in LoS at the previous substep (dense path), or
+            ``los_keys``: per copy, the sorted pair keys ``i * N + j`` (sparse path).
+    """
+
+    def __init__(self, n_envs: int, n_aircraft: int) -> None:
+        b, n = int(n_envs), int(n_aircraft)
+        self.n_envs, self.n = b, n
+        self.start = np.zeros((b, n, 3))
+        self.arrival_pos = np.full((b, n, 3), np.nan)
+        self.u_desired = np.ones((b, n))
+        self.path_length = np.zeros((b, n))
+        self.time_flown = np.zeros((b, n))
+        self.level_time = np.zeros((b, n))
+        self.effort = np.zeros((b, n, 3))
+        self.arrival_time = np.full((b, n), np.nan)
+        self.arrived = np.zeros((b, n), bool)
+        self.collided = np.zeros((b, n), bool)
+        self.left = np.zeros((b, n), bool)
+        self.min_sep = np.full(b, SEPARATION_CAP)
+        self.los_count = np.zeros(b, np.int64)
+        self.los_seconds = np.zeros(b)
+        self.worst_intrusion = np.zeros(b)
+        self.collisions = np.zeros(b, np.int64)
+        self.limit_violations = np.zeros(b, np.int64)
+        self.steps = np.zeros(b, np.int64)
+        self.time = np.zeros(b)
+        self.los_prev = np.zeros((b, n, n), bool)
+        self.los_keys: list[np.ndarray] = [np.zeros(0, np.int64) for _ in range(b)]
+
+    def reset_copies(self, copies: np.ndarray, start_pos: np.ndarray, u_desired: np.ndarray) -> None:
+        """Start new episodes in ``copies`` (index array) from ``start_pos`` (k, N, 3)."""
+        c = copies
+        self.start[c] = start_pos
+        self.u_desired[c] = u_desired
+        self.arrival_pos[c] = np.nan
+        self.arrival_time[c] = np.nan
+        for a in (self.path_length, self.time_flown, self.level_time, self.effort, self.los_seconds,
+                  self.worst_intrusion, self.time, self.los_count, self.collisions, self.limit_violations,
+                  self.steps, self.arrived, self.collided, self.left, self.los_prev):
+            a[c] = 0
+        self.min_sep[c] = SEPARATION_CAP
+        for b in np.atleast_1d(c):
+            self.los_keys[int(b)] = np.zeros(0, np.int64)
+
+    def add_separation_dense(self, s: np.ndarray, los: np.ndarray, dt: float) -> None:
+        """One substep of the dense path.
 
         Args:
-            moved: (N,) 3D distance flown this substep. flying: (N,) bool.
-            u, w, omega: (N,) applied controls. dt: substep. level_tol: |w| below this is level.
+            s: (B, N, N) normalised separation of pairs of flying aircraft (symmetric, +inf
+                on the diagonal and for pairs with an inactive aircraft).
+            los: (B, N, N) bool, ``s < 1``.
         """
-        f = flying * dt
-        self.path_length += moved * flying
-        self.time_flown += f
-        self.level_time += f * (np.abs(w) <= level_tol)
-        e = self.effort
-        e[:, 0] += np.abs(omega) * f
-        e[:, 1] += np.abs(w) * f
-        e[:, 2] += np.abs(u - self.u_desired) * f
+        smin = s.min(axis=(1, 2))
+        np.minimum(self.min_sep, smin, out=self.min_sep)
+        if los.any():
+            n_los = np.count_nonzero(los, axis=(1, 2)) // 2
+            new = np.count_nonzero(los & ~self.los_prev, axis=(1, 2)) // 2
+            self.los_count += new
+            self.los_seconds += dt * n_los
+            np.maximum(self.worst_intrusion, np.where(n_los > 0, 1.0 - smin, 0.0), out=self.worst_intrusion)
+            self.los_prev = los
+        elif self.los_prev.any():
+            self.los_prev = los
 
-    def add_separation(self, i: np.ndarray, j: np.ndarray, s: np.ndarray, dt: float) -> None:
-        """Pairs (i < j) of flying aircraft with normalised separation s < SEPARATION_CAP."""
+    def add_separation_sparse(self, b: int, i: np.ndarray, j: np.ndarray, s: np.ndarray, dt: float) -> None:
+        """One substep of copy ``b`` (sparse path): pairs (i < j) of flying aircraft with s < SEPARATION_CAP."""
         if s.size:
-            self.min_sep = min(self.min_sep, float(s.min()))
+            self.min_sep[b] = min(self.min_sep[b], float(s.min()))
         los = s < 1.0
         keys = (i[los].astype(np.int64) * self.n + j[los]).astype(np.int64)
         if keys.size:
-            self.los_count += int(np.count_nonzero(~np.isin(keys, self.los_keys, assume_unique=True)))
-            self.los_seconds += dt * keys.size
-            self.worst_intrusion = max(self.worst_intrusion, float(1.0 - s[los].min()))
-        self.los_keys = keys
+            self.los_count[b] += int(np.count_nonzero(~np.isin(keys, self.los_keys[b], assume_unique=True)))
+            self.los_seconds[b] += dt * keys.size
+            self.worst_intrusion[b] = max(self.worst_intrusion[b], float(1.0 - s[los].min()))
+        self.los_keys[b] = keys
 
-    def finish(self) -> EpisodeMetrics:
-        """The episode's :class:`EpisodeMetrics`."""
-        straight = np.linalg.norm(self.arrival_pos - self.start, axis=1)
-        eff = np.where(self.arrived, straight / np.maximum(self.path_length, 1e-300), np.nan)
-        ttg = np.where(self.arrived, self.arrival_time, np.nan)
-        lvl = np.where(self.time_flown > 0, self.level_time / np.maximum(self.time_flown, 1e-300), np.nan)
+    def finish(self, b: int) -> EpisodeMetrics:
+        """Copy ``b``'s :class:`EpisodeMetrics` (of the episode so far)."""
+        arrived = self.arrived[b]
+        straight = np.linalg.norm(self.arrival_pos[b] - self.start[b], axis=1)
+        eff = np.where(arrived, straight / np.maximum(self.path_length[b], 1e-300), np.nan)
+        ttg = np.where(arrived, self.arrival_time[b], np.nan)
+        flown = self.time_flown[b]
+        lvl = np.where(flown > 0, self.level_time[b] / np.maximum(flown, 1e-300), np.nan)
         return EpisodeMetrics(
             n_aircraft=self.n,
-            steps=self.steps,
-            sim_time=float(self.time),
-            min_separation=float(self.min_sep),
-            los_count=int(self.los_count),
-            los_seconds=float(self.los_seconds),
-            worst_intrusion=float(self.worst_intrusion),
-            collisions=int(self.collisions),
-            arrival_rate=float(self.arrived.mean()),
-            arrived=self.arrived.tolist(),
-            collided=self.collided.tolist(),
-            left_workspace=self.left.tolist(),
+            steps=int(self.steps[b]),
+            sim_time=float(self.time[b]),
+            min_separation=float(self.min_sep[b]),
+            los_count=int(self.los_count[b]),
+            los_seconds=float(self.los_seconds[b]),
+            worst_intrusion=float(self.worst_intrusion[b]),
+            collisions=int(self.collisions[b]),
+            arrival_rate=float(arrived.mean()),
+            arrived=arrived.tolist(),
+            collided=self.collided[b].tolist(),
+            left_workspace=self.left[b].tolist(),
             path_efficiency=_list(eff),
             time_to_goal=_list(ttg),
             level_flight_fraction=_list(lvl),
-            limit_violations=int(self.limit_violations),
-            control_effort_omega=self.effort[:, 0].tolist(),
-            control_effort_w=self.effort[:, 1].tolist(),
-            control_effort_u=self.effort[:, 2].tolist(),
+            limit_violations=int(self.limit_violations[b]),
+            control_effort_omega=self.effort[b, :, 0].tolist(),
+            control_effort_w=self.effort[b, :, 1].tolist(),
+            control_effort_u=self.effort[b, :, 2].tolist(),
             mean_path_efficiency=_mean(eff),
             mean_time_to_goal=_mean(ttg),
             mean_level_flight_fraction=_mean(lvl),

@@ -25,6 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .sim.kernels import DENSE_MAX_N, horizontal_distance, normalised_separation, pair_zone
+
 OWN_DIM = 13
 NEIGHBOUR_DIM = 8
 
@@ -49,7 +51,7 @@ def nearest_neighbours(
     n = pos_scaled.shape[0]
     if k == 0 or n < 2:
         return np.full((n, k), -1, dtype=np.int64), np.full((n, k), np.inf)
-    if n <= 64:
+    if n <= DENSE_MAX_N:
         diff = pos_scaled[None, :, :] - pos_scaled[:, None, :]
         d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         bad = ~(active[None, :] & active[:, None])
@@ -94,91 +96,107 @@ def build_observations(
     u_desired: np.ndarray,
     sep_h: np.ndarray,
     sep_v: np.ndarray,
-    v_scale: float,
-    goal_scale: float,
-    sensing_radius: float,
+    v_scale: np.ndarray,
+    goal_scale: np.ndarray,
+    sensing_radius: np.ndarray,
     k: int,
     clip: float,
+    rel: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Observations of every slot, (N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
+    """Observations of every slot of B copies, (B, N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
 
     Args:
-        pos: (N, 3). heading: (N,) rad. vel: (N, 3) current velocities. u, w: (N,).
-        goal: (N, 3). goal_heading: (N,). active: (N,) bool (inactive slots still get
+        pos: (B, N, 3). heading: (B, N) rad. vel: (B, N, 3) current velocities. u, w: (B, N).
+        goal: (B, N, 3). goal_heading: (B, N). active: (B, N) bool (inactive slots still get
             their own features, but are never anyone's neighbour).
-        static_own: (N, 5) the constant limit features (entries 8-12).
-        u_desired: (N,). sep_h, sep_v: (N,). v_scale: S_h / S_v used to scale vertical
-            distances. goal_scale: L_goal. sensing_radius: R_s. k: K. clip: bound.
+        static_own: (B, N, 5) the constant limit features (entries 8-12).
+        u_desired: (B, N). sep_h, sep_v: (B, N). v_scale: (B,) S_h / S_v used to scale vertical
+            distances. goal_scale: (B,) L_goal. sensing_radius: (B,) R_s. k: K. clip: bound.
+        rel: optional (B, N, N, 3) relative positions ``q_j - q_i`` of ``pos`` (reused from
+            the step's proximity test; dense path only).
     """
-    n = pos.shape[0]
+    b, n = pos.shape[:2]
     c, s = np.cos(heading), np.sin(heading)
-    out = np.zeros((n, OWN_DIM + k * NEIGHBOUR_DIM), dtype=np.float64)
+    out = np.empty((b, n, OWN_DIM + k * NEIGHBOUR_DIM), dtype=np.float64)
     g = goal - pos
-    inv = 1.0 / goal_scale
-    out[:, 0] = (c * g[:, 0] + s * g[:, 1]) * inv
-    out[:, 1] = (c * g[:, 1] - s * g[:, 0]) * inv
-    out[:, 2] = g[:, 2] * (v_scale * inv)
-    out[:, 3] = np.sqrt(out[:, 0] ** 2 + out[:, 1] ** 2 + out[:, 2] ** 2)
+    inv = (1.0 / goal_scale)[:, None]
+    gx, gy = g[..., 0], g[..., 1]
+    np.multiply(c * gx + s * gy, inv, out=out[..., 0])
+    np.multiply(c * gy - s * gx, inv, out=out[..., 1])
+    np.multiply(g[..., 2], (v_scale[:, None] * inv), out=out[..., 2])
+    own = out[..., 0:3]
+    np.sqrt(np.einsum("bnk,bnk->bn", own, own), out=out[..., 3])
     dh = goal_heading - heading
-    out[:, 4] = np.sin(dh)
-    out[:, 5] = np.cos(dh)
-    out[:, 6] = u / u_desired
-    out[:, 7] = w / u_desired
-    out[:, 8:13] = static_own
+    np.sin(dh, out=out[..., 4])
+    np.cos(dh, out=out[..., 5])
+    np.divide(u, u_desired, out=out[..., 6])
+    np.divide(w, u_desired, out=out[..., 7])
+    out[..., 8:13] = static_own
     if k > 0 and n > 1:
-        if n <= 64:
-            _dense_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
+        if n <= DENSE_MAX_N:
+            _dense_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k, rel)
         else:
-            _sparse_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
-    np.minimum(out, clip, out=out)
-    np.maximum(out, -clip, out=out)
+            for bb in range(b):  # per copy: one spatial index each
+                _sparse_neighbours(out[bb], pos[bb], vel[bb], c[bb], s[bb], active[bb], u_desired[bb], sep_h[bb],
+                                   sep_v[bb], float(v_scale[bb]), float(sensing_radius[bb]), k)
+    else:
+        out[..., OWN_DIM:] = 0.0
+    np.clip(out, -clip, clip, out=out)
     return out.astype(np.float32)
 
 
-def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, radius) -> np.ndarray:
+def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, inv_radius) -> np.ndarray:
     """(..., 8) neighbour features from relative positions/velocities (..., 3) and own c, s, ud."""
     f = np.empty(rp.shape[:-1] + (NEIGHBOUR_DIM,))
-    inv = 1.0 / radius
-    f[..., 0] = (c * rp[..., 0] + s * rp[..., 1]) * inv
-    f[..., 1] = (c * rp[..., 1] - s * rp[..., 0]) * inv
-    f[..., 2] = rp[..., 2] * (v_scale * inv)
-    f[..., 3] = (c * rv[..., 0] + s * rv[..., 1]) / ud
-    f[..., 4] = (c * rv[..., 1] - s * rv[..., 0]) / ud
-    f[..., 5] = rv[..., 2] / ud
-    f[..., 6] = np.maximum(np.hypot(rp[..., 0], rp[..., 1]) / sh, np.abs(rp[..., 2]) / sv)
+    rx, ry, rz = rp[..., 0], rp[..., 1], rp[..., 2]
+    np.multiply(c * rx + s * ry, inv_radius, out=f[..., 0])
+    np.multiply(c * ry - s * rx, inv_radius, out=f[..., 1])
+    np.multiply(rz, v_scale * inv_radius, out=f[..., 2])
+    inv_ud = 1.0 / ud
+    vx, vy = rv[..., 0], rv[..., 1]
+    np.multiply(c * vx + s * vy, inv_ud, out=f[..., 3])
+    np.multiply(c * vy - s * vx, inv_ud, out=f[..., 4])
+    np.multiply(rv[..., 2], inv_ud, out=f[..., 5])
+    f[..., 6] = normalised_separation(horizontal_distance(rx, ry), rz, sh, sv)
     f[..., 7] = 1.0
     return f
 
 
-def _dense_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k) -> None:
-    n = pos.shape[0]
-    rp = pos[None, :, :] - pos[:, None, :]  # (N, N, 3): row i, column j -> q_j - q_i
-    d2 = rp[..., 0] ** 2 + rp[..., 1] ** 2 + (rp[..., 2] * v_scale) ** 2
-    ok = active[None, :] & active[:, None] & (d2 <= radius * radius)
-    ok.flat[:: n + 1] = False
+def _dense_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k, rel=None) -> None:
+    b, n = pos.shape[:2]
+    rp = pos[:, None, :, :] - pos[:, :, None, :] if rel is None else rel  # (B, N, N, 3): [b, i, j] = q_j - q_i
+    vs = v_scale[:, None, None]
+    d2 = rp[..., 0] ** 2 + rp[..., 1] ** 2 + (rp[..., 2] * vs) ** 2
+    ok = active[:, None, :] & active[:, :, None] & (d2 <= (radius * radius)[:, None, None])
+    ok.reshape(b, n * n)[:, :: n + 1] = False
     d2 = np.where(ok, d2, np.inf)
     kk = min(k, n - 1)
-    order = np.argsort(d2, axis=1)[:, :kk]
-    rows = np.arange(n)[:, None]
-    present = ok[rows, order]
-    rpk = rp[rows, order]
-    rvk = vel[order] - vel[:, None, :]
+    order = np.argsort(d2, axis=2)[:, :, :kk] if kk < n else np.argsort(d2, axis=2)
+    present = np.take_along_axis(ok, order, axis=2)
+    rpk = np.take_along_axis(rp, order[..., None], axis=2)
+    flat = (order + (np.arange(b) * n)[:, None, None]).reshape(-1)
+    vel2 = vel.reshape(b * n, 3)
+    rvk = vel2[flat].reshape(b, n, kk, 3) - vel[:, :, None, :]
     f = _pair_features(
-        rpk, rvk, c[:, None], s[:, None], ud[:, None],
-        np.maximum(sep_h[:, None], sep_h[order]), np.maximum(sep_v[:, None], sep_v[order]), v_scale, radius,
+        rpk, rvk, c[..., None], s[..., None], ud[..., None],
+        pair_zone(sep_h[..., None], sep_h.reshape(-1)[flat].reshape(b, n, kk)),
+        pair_zone(sep_v[..., None], sep_v.reshape(-1)[flat].reshape(b, n, kk)),
+        vs, (1.0 / radius)[:, None, None],
     )
     f *= present[..., None]
-    out[:, OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM] = f.reshape(n, kk * NEIGHBOUR_DIM)
+    out[..., OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM] = f.reshape(b, n, kk * NEIGHBOUR_DIM)
+    out[..., OWN_DIM + kk * NEIGHBOUR_DIM :] = 0.0
 
 
 def _sparse_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k) -> None:
+    """One copy: out (N, D), pos (N, 3), ... (N,)."""
     n = pos.shape[0]
     idx, _ = nearest_neighbours(pos * np.array([1.0, 1.0, v_scale]), active, k, radius)
     present = idx >= 0
     j = np.where(present, idx, 0)
     f = _pair_features(
         pos[j] - pos[:, None, :], vel[j] - vel[:, None, :], c[:, None], s[:, None], ud[:, None],
-        np.maximum(sep_h[:, None], sep_h[j]), np.maximum(sep_v[:, None], sep_v[j]), v_scale, radius,
+        pair_zone(sep_h[:, None], sep_h[j]), pair_zone(sep_v[:, None], sep_v[j]), v_scale, 1.0 / radius,
     )
     f *= present[..., None]
     out[:, OWN_DIM:] = f.reshape(n, k * NEIGHBOUR_DIM)

@@ -315,7 +315,7 @@ class _FrameCache:
 
     def update(self, env: Any) -> None:
         sc, du = env.scenario, self.du
-        st = env._state if getattr(env, "_state", None) is not None else env.traffic
+        st = env.traffic
         n = sc.n_aircraft
         act = np.asarray(st.active, bool)
         lpos = np.asarray(st.pos, dtype=float)

@@ -32,26 +32,35 @@ from .config import DEFAULT_REWARD_WEIGHTS
 REWARD_TERMS: tuple[str, ...] = tuple(DEFAULT_REWARD_WEIGHTS)
 
 
-class RewardAccumulator:
-    """Sums the terms over the substeps of one env step, for N slots."""
+#: Column of each term in the accumulator's last axis.
+TERM_INDEX: dict[str, int] = {t: i for i, t in enumerate(REWARD_TERMS)}
 
-    def __init__(self, n: int, weights: dict[str, float]) -> None:
+
+class RewardAccumulator:
+    """Sums the terms over the substeps of one env step, for B copies x N slots.
+
+    Attributes:
+        terms: (B, N, T) unweighted term sums of the current step (T = len(REWARD_TERMS),
+            columns in :data:`TERM_INDEX` order).
+        weight_vec: (T,) the weights.
+    """
+
+    def __init__(self, n_envs: int, n: int, weights: dict[str, float]) -> None:
         self.names = REWARD_TERMS
         self.weight_vec = np.array([weights[t] for t in REWARD_TERMS])
-        self.terms = np.zeros((n, len(REWARD_TERMS)))
-        self._col = {t: i for i, t in enumerate(REWARD_TERMS)}
+        self.terms = np.zeros((n_envs, n, len(REWARD_TERMS)))
 
     def clear(self) -> None:
-        self.terms[:] = 0.0
+        self.terms.fill(0.0)
 
     def add(self, name: str, values: np.ndarray) -> None:
-        """Add (N,) values (or a scalar) to term ``name``."""
-        self.terms[:, self._col[name]] += values
+        """Add (B, N) values (or a scalar) to term ``name``."""
+        self.terms[..., TERM_INDEX[name]] += values
 
     def total(self) -> np.ndarray:
-        """(N,) weighted sum."""
-        return self.terms @ self.weight_vec
+        """(B, N) weighted sum (an explicit sum over the terms: bit-identical for any B)."""
+        return (self.terms * self.weight_vec).sum(axis=-1)
 
-    def breakdown(self, slot: int) -> dict[str, float]:
-        """Unweighted terms of one slot (for infos)."""
-        return {t: float(v) for t, v in zip(self.names, self.terms[slot])}
+    def breakdown(self, b: int, slot: int) -> dict[str, float]:
+        """Unweighted terms of one slot of copy ``b`` (for infos)."""
+        return {t: float(v) for t, v in zip(self.names, self.terms[b, slot])}

@@ -1,0 +1,619 @@
+"""The batched simulator: B copies x N aircraft, one framework-free step.
+
+:class:`Simulator` owns the state (:class:`~nfair_env.sim.state.Traffic`), the stacked
+scenarios (:class:`~nfair_env.sim.state.ScenarioBatch`), the reward and metric accumulators,
+and one random generator per copy. One :meth:`Simulator.step` maps actions (B, N, 3) onto
+controls, integrates model (1) over the substeps, tests proximity (LoS, collisions), adds the
+reward terms, ends aircraft (arrival, collision, leaving the workspace, truncation), updates
+the episode metrics and observes. The PettingZoo env, ``nfair_env.vector_env`` and the SB3
+VecEnv are views of it; none re-implements any of this.
+
+Autoreset (``autoreset_mode``, Gymnasium's vector-env semantics, per copy; a copy's episode
+ends when its last aircraft ends):
+
+* ``"next_step"`` (Gymnasium's default): the step after a copy's episode ended resets that
+  copy instead of stepping it (its actions are ignored; its rows return the new episode's
+  first observation, reward 0, ``terminated = truncated = False``).
+* ``"same_step"``: the copy is reset within the step that ended it; its rows return the new
+  episode's first observation and the final observation is in ``StepOutput.final_obs``.
+* ``"disabled"``: finished copies stay finished (all aircraft inactive) until
+  :meth:`Simulator.reset` is called for them.
+
+Seeds: copy b has its own ``numpy`` generator. ``reset(seed=s)`` seeds copy b with
+``s + b`` (Gymnasium's convention for an int seed), ``reset(seed=[s_0, ..., s_{B-1}])`` with
+``s_b``; a copy seeded ``s`` draws exactly the scenarios of ``parallel_env(...).reset(seed=s)``.
+Later (automatic) resets continue the copy's generator, so a copy's episodes never depend
+on B or on the other copies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from ..config import EnvConfig
+from ..dynamics import actions_to_controls, limit_violations, step_dynamics, wrap_angle
+from ..metrics import SEPARATION_CAP, EpisodeMetrics, MetricsAccumulator
+from ..observations import build_observations, observation_size
+from ..rewards import TERM_INDEX, RewardAccumulator
+from ..scenarios import Scenario, make_scenario
+from .kernels import DENSE_MAX_N, dense_relative, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
+from .state import ScenarioBatch, Traffic
+
+AUTORESET_MODES = ("next_step", "same_step", "disabled")
+
+#: ``StepOutput.outcome`` codes of the slots that ended on a step (0: still flying or not ended now).
+OUTCOME_NAMES = {1: "arrived", 2: "collision", 3: "left_workspace", 4: "truncated"}
+ARRIVED, COLLISION, LEFT_WORKSPACE, TRUNCATED = 1, 2, 3, 4
+
+_PROGRESS, _DETOUR, _TIME, _EFFORT = (TERM_INDEX[t] for t in ("progress", "detour", "time", "control_effort"))
+_LOS, _ARRIVAL, _COLLISION, _LEFT = (TERM_INDEX[t] for t in ("los", "arrival", "collision", "left_workspace"))
+_HISTORY_KEYS = ("t", "pos", "heading", "u", "w", "omega", "active")
+
+
+@dataclass
+class StepOutput:
+    """What one :meth:`Simulator.step` returns (B copies, N slots).
+
+    Attributes:
+        obs: (B, N, obs_dim) float32 observations (after any autoreset: the new episode's).
+        rewards: (B, N) float64, 0 for slots that were not flying.
+        terminated: (B, N) bool, True only on the step a slot arrives, collides or leaves.
+        truncated: (B, N) bool, True only on the step a slot is cut by the step limit.
+        outcome: (B, N) int8, :data:`OUTCOME_NAMES` code of the slots that ended now, else 0.
+        episode_over: (B,) bool, copies whose episode ended on this step.
+        reset_now: (B,) bool, copies that were reset during this step (``next_step``: at its
+            start, instead of stepping; ``same_step``: at its end).
+        final_obs: (B, N, obs_dim) float32 or None: in ``same_step`` mode, the last
+            observation of the copies that ended (rows of other copies are their current ones).
+        episode_metrics: {copy index: EpisodeMetrics} of the copies whose episode ended now.
+    """
+
+    obs: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    outcome: np.ndarray
+    episode_over: np.ndarray
+    reset_now: np.ndarray
+    final_obs: np.ndarray | None
+    episode_metrics: dict[int, EpisodeMetrics]
+
+
+def _seed_list(seed: int | Sequence[int] | None, k: int) -> list[int | None]:
+    """Per-copy seeds for ``k`` copies from None, an int (s + b) or a sequence of k ints."""
+    if seed is None:
+        return [None] * k
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + b for b in range(k)]
+    seeds = list(seed)
+    if len(seeds) != k:
+        raise ValueError(f"seed must be None, an int or a sequence of {k} ints, got {len(seeds)} seeds")
+    for s in seeds:
+        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
+            raise ValueError(f"every seed must be None or an integer >= 0, got {s!r}")
+    return [None if s is None else int(s) for s in seeds]
+
+
+class Simulator:
+    """B copies of a scenario's traffic under model (1), stepped together.
+
+    Args:
+        scenario: a registered name, a JSON path or a :class:`Scenario` (every copy draws its
+            own episodes from it with its own generator).
+        num_envs: B >= 1.
+        config: :class:`EnvConfig` (substeps, max_steps, observation and reward settings).
+        scenario_options: family options (e.g. ``n_aircraft``).
+        autoreset_mode: ``"next_step"``, ``"same_step"`` or ``"disabled"`` (module docstring).
+
+    Attributes:
+        traffic: the live :class:`Traffic` (B, N, ...): read it, do not write it.
+        scenarios: the :class:`ScenarioBatch` of the current episodes.
+        metrics: the :class:`~nfair_env.metrics.MetricsAccumulator` of the current episodes.
+        rewards: the :class:`~nfair_env.rewards.RewardAccumulator` of the last step.
+        np_random: list of the B generators.
+        obs_dim: observation length.
+        last_episode_metrics: list of the B last finished :class:`EpisodeMetrics` (None before one).
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper5",
+        num_envs: int = 1,
+        config: EnvConfig | None = None,
+        scenario_options: dict[str, Any] | None = None,
+        autoreset_mode: str = "next_step",
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if autoreset_mode not in AUTORESET_MODES:
+            raise ValueError(f"autoreset_mode must be one of {AUTORESET_MODES}, got {autoreset_mode!r}")
+        self.config = config if config is not None else EnvConfig()
+        if not isinstance(self.config, EnvConfig):
+            raise ValueError(f"config must be an EnvConfig, got {type(self.config).__name__}")
+        self.num_envs = b = int(num_envs)
+        self.autoreset_mode = autoreset_mode
+        self.scenario_spec = scenario
+        self.scenario_options = dict(scenario_options or {})
+        template = make_scenario(scenario, seeding.np_random(0)[0], **self.scenario_options)
+        self.template = template
+        self.n_aircraft = n = template.n_aircraft
+        self.dense = n <= DENSE_MAX_N
+        self.obs_dim = observation_size(self.config.n_neighbours)
+        self.np_random: list[np.random.Generator] = [seeding.np_random(0)[0] for _ in range(b)]
+        self._seeded = np.zeros(b, bool)
+        self.scenarios = ScenarioBatch(b, n, template.dt, template.units)
+        self.traffic = Traffic(
+            pos=np.zeros((b, n, 3)), heading=np.zeros((b, n)), u=np.zeros((b, n)), w=np.zeros((b, n)),
+            omega=np.zeros((b, n)), active=np.zeros((b, n), bool), goal=np.zeros((b, n, 3)),
+            goal_heading=np.zeros((b, n)), time=np.zeros(b), steps=np.zeros(b, np.int64),
+            age=np.zeros((b, n), np.int64),
+        )
+        self.metrics = MetricsAccumulator(b, n)
+        self.rewards = RewardAccumulator(b, n, self.config.weights)
+        self.last_episode_metrics: list[EpisodeMetrics | None] = [None] * b
+        self.max_steps_override: int | None = self.config.max_steps
+        self._dist = np.zeros((b, n))
+        self._pending_reset = np.zeros(b, bool)
+        self._is_reset = False
+        self._record = bool(self.config.record_history)
+        self._hist: list[dict[str, list]] = [{k: [] for k in _HISTORY_KEYS} for _ in range(b)]
+        # per-copy constants derived from the scenarios (filled by _install)
+        self._inv_step = np.ones((b, n))
+        self._effort_norm = np.ones((b, n, 3))
+        self._level_tol = np.zeros(b)
+        self._static_own = np.zeros((b, n, 5))
+        self._v_scale = np.ones(b)
+        self._goal_scale = np.ones(b)
+        self._ws_r2 = np.ones(b)
+        if self.dense:
+            self._pair_sh = np.ones((b, n, n))
+            self._pair_sv = np.ones((b, n, n))
+            self._pair_contact = np.zeros((b, n, n))
+            self._not_self = ~np.eye(n, dtype=bool)
+        self._rel: np.ndarray | None = None
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def is_reset(self) -> bool:
+        """True once :meth:`reset` has been called for every copy."""
+        return self._is_reset
+
+    def require_reset(self) -> None:
+        if not self._is_reset:
+            raise RuntimeError("call reset() before using the environment")
+
+    def max_steps_of(self, b: int) -> int:
+        """Copy ``b``'s truncation horizon in env steps."""
+        return int(self.scenarios.max_steps[b])
+
+    def set_max_steps(self, max_steps: int | None) -> None:
+        """Override the truncation horizon (env steps) of the current and all later episodes.
+
+        ``None`` restores the config's / scenarios' horizon from the next reset on.
+        """
+        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                      or max_steps < 1):
+            raise ValueError(f"max_steps must be None or an integer >= 1, got {max_steps!r}")
+        self.max_steps_override = None if max_steps is None else int(max_steps)
+        if max_steps is not None:
+            self.scenarios.max_steps[:] = int(max_steps)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | Sequence[int] | None = None, copies: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes in ``copies`` (default: all) and return the observations of all copies.
+
+        Args:
+            seed: None (continue each copy's generator; fresh entropy for a never-seeded
+                copy), an int (copy b gets ``seed + b``, counted within ``copies``) or one
+                int per reset copy.
+            copies: indices or a (B,) bool mask of the copies to reset.
+
+        Returns:
+            (B, N, obs_dim) float32 observations.
+        """
+        idx = self._copy_indices(copies)
+        if not self._is_reset and idx.size != self.num_envs:
+            raise RuntimeError("the first reset() must reset every copy")
+        for b, s in zip(idx.tolist(), _seed_list(seed, idx.size)):
+            if s is not None or not self._seeded[b]:
+                self.np_random[b], _ = seeding.np_random(s)
+                self._seeded[b] = True
+            sc = make_scenario(self.scenario_spec, self.np_random[b], **self.scenario_options)
+            self._install(b, sc)
+        self._start_episodes(idx)
+        self._is_reset = True
+        return self.observe()
+
+    def _copy_indices(self, copies) -> np.ndarray:
+        if copies is None:
+            return np.arange(self.num_envs)
+        c = np.asarray(copies)
+        if c.dtype == bool:
+            if c.shape != (self.num_envs,):
+                raise ValueError(f"a copy mask must have shape ({self.num_envs},), got {c.shape}")
+            return np.flatnonzero(c)
+        c = c.astype(np.int64).reshape(-1)
+        if c.size and (c.min() < 0 or c.max() >= self.num_envs):
+            raise ValueError(f"copy indices must lie in [0, {self.num_envs}), got {c.tolist()}")
+        return c
+
+    def _install(self, b: int, sc: Scenario) -> None:
+        """Make ``sc`` copy ``b``'s scenario and derive its constants."""
+        cfg = self.config
+        max_steps = self.max_steps_override or math.ceil(sc.max_steps / cfg.substeps)
+        self.scenarios.set_copy(b, sc, cfg.sensing_radius, max_steps)
+        lim = sc.limits
+        ud = lim.u_desired
+        sensing = float(self.scenarios.sensing_radius[b])
+        self._inv_step[b] = 1.0 / (ud * sc.dt)
+        self._effort_norm[b] = np.stack(
+            [lim.omega_max, np.maximum(lim.climb_limit, -lim.descent_limit), lim.u_max - lim.u_min], axis=-1)
+        self._level_tol[b] = 1e-9 * float(np.max(ud))
+        self._static_own[b] = np.stack(
+            [lim.u_min / ud, lim.u_max / ud, np.tan(lim.climb_limit), np.tan(lim.descent_limit),
+             lim.omega_max * sensing / ud], axis=-1)
+        self._v_scale[b] = float(np.max(sc.sep_h) / np.max(sc.sep_v))
+        self._goal_scale[b] = float(sc.workspace.horizontal_radius)
+        self._ws_r2[b] = float(sc.workspace.radius) ** 2
+        if self.dense:
+            self._pair_sh[b] = pair_zone(sc.sep_h[:, None], sc.sep_h[None, :])
+            self._pair_sv[b] = pair_zone(sc.sep_v[:, None], sc.sep_v[None, :])
+            self._pair_contact[b] = lim.radius[:, None] + lim.radius[None, :]
+
+    def _start_episodes(self, idx: np.ndarray) -> None:
+        """Initial state of the copies ``idx`` from their installed scenarios (vectorised)."""
+        tr, sb = self.traffic, self.scenarios
+        tr.pos[idx] = sb.start_pos[idx]
+        tr.heading[idx] = wrap_angle(sb.start_heading[idx])
+        tr.u[idx] = sb.limits.u_desired[idx]
+        tr.w[idx] = 0.0
+        tr.omega[idx] = 0.0
+        tr.active[idx] = True
+        tr.goal[idx] = sb.goal_pos[idx]
+        tr.goal_heading[idx] = sb.goal_heading[idx]
+        tr.time[idx] = 0.0
+        tr.steps[idx] = 0
+        tr.age[idx] = 0
+        d = sb.goal_pos[idx] - sb.start_pos[idx]
+        self._dist[idx] = np.linalg.norm(d, axis=-1)
+        self.metrics.reset_copies(idx, sb.start_pos[idx], sb.limits.u_desired[idx])
+        self.rewards.terms[idx] = 0.0
+        self._pending_reset[idx] = False
+        self._rel = None
+        if self._record:
+            for b in idx.tolist():
+                self._hist[b] = {k: [] for k in _HISTORY_KEYS}
+                self._record_row(b)
+
+    # ------------------------------------------------------------------ observe
+    def observe(self) -> np.ndarray:
+        """(B, N, obs_dim) float32 observations of the current state (layout: :mod:`nfair_env.observations`)."""
+        tr, sb = self.traffic, self.scenarios
+        rel = self._rel
+        self._rel = None
+        return build_observations(
+            tr.pos, tr.heading, tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, self._static_own,
+            sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
+            self.config.n_neighbours, float(self.config.obs_clip), rel=rel,
+        )
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: np.ndarray) -> StepOutput:
+        """Advance every copy by one env step (``config.substeps`` substeps).
+
+        Args:
+            actions: (B, N, 3) finite actions in the action box (finite values outside it are
+                clipped to it); rows of slots that are not flying are ignored.
+
+        Returns:
+            A :class:`StepOutput`.
+
+        Raises:
+            ValueError: wrong shape or non-finite values (nothing is changed).
+            RuntimeError: before the first reset.
+        """
+        self.require_reset()
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, self.n_aircraft, 3):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.n_aircraft}, 3), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (no NaN or inf)")
+        return self._step(a)
+
+    def _step(self, a: np.ndarray) -> StepOutput:
+        reset_now = self._pending_reset.copy()
+        stepping = None
+        if reset_now.any():
+            idx = np.flatnonzero(reset_now)
+            self.reset(copies=idx)
+            stepping = ~reset_now
+        was_active, terminated, truncated, outcome = self._advance(a, stepping)
+        rewards = self.rewards.total()
+        rewards *= was_active
+        over = (terminated | truncated).any(axis=1) & ~self.traffic.active.any(axis=1)
+        finished: dict[int, EpisodeMetrics] = {}
+        for b in np.flatnonzero(over).tolist():  # only the copies that end now
+            finished[b] = self.last_episode_metrics[b] = self.metrics.finish(b)
+        obs = self.observe()
+        final_obs = None
+        if over.any():
+            if self.autoreset_mode == "next_step":
+                self._pending_reset |= over
+            elif self.autoreset_mode == "same_step":
+                final_obs = obs
+                obs = self.reset(copies=np.flatnonzero(over))
+                reset_now = reset_now | over
+        return StepOutput(obs, rewards, terminated, truncated, outcome, over, reset_now, final_obs, finished)
+
+    def _advance(self, actions: np.ndarray, stepping: np.ndarray | None):
+        """Dynamics, proximity, rewards, terminations and metrics of one env step."""
+        tr, sb, mt, cfg = self.traffic, self.scenarios, self.metrics, self.config
+        lim = sb.limits
+        fly = tr.active.copy() if stepping is None else tr.active & stepping[:, None]
+        was_active = fly.copy()
+        all_active = bool(fly.all())
+        u, w, om = actions_to_controls(actions, lim)
+        if not all_active:
+            u *= fly
+            w *= fly
+            om *= fly
+        tr.u, tr.w, tr.omega = u, w, om
+        terms = self.rewards.terms
+        terms.fill(0.0)
+        dt = sb.dt
+        b_, n = fly.shape
+        outcome = np.zeros((b_, n), dtype=np.int8)
+        speed3 = np.hypot(u, w) * dt
+        en = self._effort_norm
+        au = np.abs(u)
+        aom = np.abs(om)
+        aw = np.abs(w)
+        ud = lim.u_desired
+        du = np.abs(u - ud)
+        effort = (aom / en[..., 0] + np.abs(np.arctan2(w, au)) / en[..., 1] + du / en[..., 2]) / 3.0
+        effort_rate = np.stack([aom, aw, du], axis=-1)
+        level_dt = (aw <= self._level_tol[:, None]) * dt
+        viol = np.count_nonzero(limit_violations(u, w, om, lim) & fly, axis=1)
+        inv_step = self._inv_step
+        step_len = speed3 * inv_step
+        arr_r = sb.arrival_radius[:, None]
+        head_tol = sb.arrival_heading_tol[:, None]
+        for _ in range(cfg.substeps):
+            if all_active:
+                ffly = 1.0
+                alive = 1
+                tr.pos, tr.heading = step_dynamics(tr.pos, tr.heading, u, w, om, dt)
+            else:
+                alive = fly.any(axis=1)
+                if not alive.any():
+                    break
+                ffly = fly.astype(np.float64)
+                new_pos, new_head = step_dynamics(tr.pos, tr.heading, u, w, om, dt)
+                tr.pos = np.where(fly[..., None], new_pos, tr.pos)
+                tr.heading = np.where(fly, new_head, tr.heading)
+            tr.time += dt * alive
+            g = tr.goal - tr.pos
+            d_now = np.sqrt(np.einsum("bnk,bnk->bn", g, g))
+            closed = (self._dist - d_now) * inv_step
+            self._dist = d_now
+            terms[..., _PROGRESS] += closed * ffly
+            terms[..., _DETOUR] += (step_len - closed) * ffly
+            terms[..., _TIME] += ffly
+            terms[..., _EFFORT] += effort * ffly
+            fdt = ffly * dt
+            mt.path_length += speed3 * ffly
+            mt.time_flown += fdt
+            mt.level_time += level_dt * ffly
+            mt.effort += effort_rate * (fdt[..., None] if not all_active else fdt)
+            mt.limit_violations += viol * alive
+            mt.steps += alive
+            mt.time[:] = tr.time
+            if self.dense:
+                in_los_any, collided, n_coll = self._proximity_dense(fly, all_active, dt)
+            else:
+                in_los_any, collided, n_coll = self._proximity_sparse(fly, dt)
+            terms[..., _LOS] += in_los_any
+            herr = np.abs(wrap_angle(tr.heading - tr.goal_heading))
+            arrived = (d_now <= arr_r) & (herr <= head_tol)
+            arrived &= fly
+            inside = self._inside(tr.pos)
+            if n_coll:
+                mt.collisions += n_coll
+                arrived &= ~collided
+                left = fly & ~collided & ~arrived & ~inside
+            else:
+                left = fly & ~arrived & ~inside
+            if arrived.any() or left.any() or n_coll:
+                ended = arrived | left
+                if n_coll:
+                    ended |= collided
+                    outcome[collided] = COLLISION
+                    terms[..., _COLLISION] += collided
+                    mt.collided |= collided
+                outcome[arrived] = ARRIVED
+                outcome[left] = LEFT_WORKSPACE
+                terms[..., _ARRIVAL] += arrived
+                terms[..., _LEFT] += left
+                mt.arrived |= arrived
+                mt.left |= left
+                if arrived.any():
+                    mt.arrival_time[arrived] = np.broadcast_to(tr.time[:, None], arrived.shape)[arrived]
+                    mt.arrival_pos[arrived] = tr.pos[arrived]
+                fly = fly & ~ended
+                tr.active = tr.active & ~ended
+                all_active = False
+            if self._record:
+                for b in np.flatnonzero(alive if not isinstance(alive, int) else np.ones(b_, bool)).tolist():
+                    self._record_row(b)
+        stepped = np.ones(b_, bool) if stepping is None else stepping
+        tr.steps += stepped
+        tr.age += stepped[:, None]
+        terminated = was_active & ~fly
+        over = stepped & (tr.steps >= sb.max_steps) & fly.any(axis=1)
+        if over.any():
+            truncated = fly & over[:, None]
+            outcome[truncated] = TRUNCATED
+            tr.active = tr.active & ~truncated
+        else:
+            truncated = np.zeros((b_, n), bool)
+        return was_active, terminated, truncated, outcome
+
+    def _proximity_dense(self, fly: np.ndarray, all_active: bool, dt: float):
+        """One substep of pairwise work on (B, N, N) matrices: LoS, collisions, metrics."""
+        rel = dense_relative(self.traffic.pos)
+        self._rel = rel
+        dh = horizontal_distance(rel[..., 0], rel[..., 1])
+        dz = rel[..., 2]
+        s = normalised_separation(dh, dz, self._pair_sh, self._pair_sv)
+        ok = self._not_self if all_active else (fly[:, :, None] & fly[:, None, :] & self._not_self)
+        s = np.where(ok, s, np.inf)
+        los = in_los(s)
+        self.metrics.add_separation_dense(s, los, dt)
+        coll = in_collision(dh, dz, self._pair_contact)
+        coll &= ok
+        n_coll_b = np.count_nonzero(coll, axis=(1, 2)) // 2
+        n_coll = int(n_coll_b.sum())
+        collided = coll.any(axis=2) if n_coll else None
+        return los.any(axis=2), collided, (n_coll_b if n_coll else 0)
+
+    def _proximity_sparse(self, fly: np.ndarray, dt: float):
+        """One substep of pairwise work with a spatial index per copy (N > DENSE_MAX_N)."""
+        from ..conflicts import collisions, pair_separation
+
+        tr, sb, mt = self.traffic, self.scenarios, self.metrics
+        b_, n = fly.shape
+        in_los_any = np.zeros((b_, n), bool)
+        collided = np.zeros((b_, n), bool)
+        n_coll = np.zeros(b_, np.int64)
+        for b in range(b_):  # per copy: one spatial index each
+            act = np.flatnonzero(fly[b])
+            if act.size == 0:
+                continue
+            pos = tr.pos[b, act]
+            sep = pair_separation(pos, sb.sep_h[b, act], sb.sep_v[b, act], SEPARATION_CAP)
+            pi, pj = act[sep.pairs[:, 0]], act[sep.pairs[:, 1]]
+            mt.add_separation_sparse(b, pi, pj, sep.norm_sep, dt)
+            los = sep.norm_sep < 1.0
+            in_los_any[b, pi[los]] = True
+            in_los_any[b, pj[los]] = True
+            cp = act[collisions(pos, sb.limits.radius[b, act])]
+            if cp.size:
+                collided[b, cp.ravel()] = True
+                n_coll[b] = cp.shape[0]
+        if n_coll.any():
+            return in_los_any, collided, n_coll
+        return in_los_any, None, 0
+
+    def _inside(self, pos: np.ndarray) -> np.ndarray:
+        """(B, N) bool: positions inside each copy's workspace (sphere or cylinder)."""
+        sb = self.scenarios
+        d = pos - sb.ws_center[:, None, :]
+        r2 = d[..., 0] ** 2 + d[..., 1] ** 2
+        if sb.ws_sphere.all():
+            return r2 + d[..., 2] ** 2 <= self._ws_r2[:, None]
+        r2 = np.where(sb.ws_sphere[:, None], r2 + d[..., 2] ** 2, r2)
+        z = pos[..., 2]
+        return (r2 <= self._ws_r2[:, None]) & (z >= sb.ws_z_min[:, None]) & (z <= sb.ws_z_max[:, None])
+
+    # ------------------------------------------------------------------ history
+    def _record_row(self, b: int) -> None:
+        tr, h = self.traffic, self._hist[b]
+        h["t"].append(float(tr.time[b]))
+        h["pos"].append(tr.pos[b].copy())
+        h["heading"].append(tr.heading[b].copy())
+        h["u"].append(tr.u[b].copy())
+        h["w"].append(tr.w[b].copy())
+        h["omega"].append(tr.omega[b].copy())
+        h["active"].append(tr.active[b].copy())
+
+    def history(self, b: int = 0) -> dict[str, np.ndarray]:
+        """Copy ``b``'s recorded trajectory of the current episode (``record_history``).
+
+        Keys: t (T,), pos (T, N, 3), heading (T, N), u, w, omega (T, N) (controls applied over
+        the substep ending at t), active (T, N). Row 0 is the initial state.
+        """
+        if not self._record:
+            raise ValueError("history is only recorded with EnvConfig(record_history=True) or a render mode")
+        self.require_reset()
+        return {k: np.asarray(v) for k, v in self._hist[b].items()}
+
+    def enable_history(self) -> None:
+        """Record trajectories from the next reset on (used by render modes)."""
+        self._record = True
+
+    # ------------------------------------------------------------------ scoring
+    def episode_metrics(self, b: int = 0) -> EpisodeMetrics:
+        """Copy ``b``'s scores of the current episode so far (final once its aircraft have all ended)."""
+        self.require_reset()
+        return self.metrics.finish(int(b))
+
+    def reward_breakdown(self, b: int, slot: int) -> dict[str, float]:
+        """Unweighted reward terms of slot ``slot`` of copy ``b`` over the last step."""
+        return self.rewards.breakdown(b, slot)
+
+    # ------------------------------------------------------------------ respawn
+    def respawn(self, mask: np.ndarray, max_tries: int = 50) -> np.ndarray:
+        """Put new aircraft into finished slots (continuous traffic for training).
+
+        Each new aircraft flies its slot's original route rotated about the workspace's
+        vertical axis by a random angle (so it stays inside a sphere/cylinder workspace),
+        the first of ``max_tries`` angles (drawn at once from the copy's generator) that
+        starts it with normalised separation >= 2 from every flying aircraft of its copy;
+        slots of one copy are filled in slot order, each seeing the ones placed before it.
+        Where no angle works the slot stays empty. Episode metrics are not meaningful once
+        aircraft have been respawned.
+
+        Args:
+            mask: (B, N) bool, the slots to fill (all must be inactive).
+
+        Returns:
+            (B, N) bool, True where an aircraft was placed.
+        """
+        self.require_reset()
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != (self.num_envs, self.n_aircraft):
+            raise ValueError(f"mask must have shape ({self.num_envs}, {self.n_aircraft}), got {m.shape}")
+        tr, sb = self.traffic, self.scenarios
+        if (m & tr.active).any():
+            b, i = np.argwhere(m & tr.active)[0]
+            raise ValueError(f"slot {i} of copy {b} is still active")
+        placed = np.zeros_like(m)
+        for b in np.flatnonzero(m.any(axis=1)).tolist():  # copies with slots to fill
+            sc = sb.scenarios[b]
+            centre = sb.ws_center[b]
+            angles = self.np_random[b].uniform(-np.pi, np.pi, (int(m[b].sum()), max_tries))
+            c, s = np.cos(angles), np.sin(angles)
+            for row, i in enumerate(np.flatnonzero(m[b]).tolist()):  # the few slots that ended
+                rs = sc.start_pos[i] - centre
+                rg = sc.goal_pos[i] - centre
+                cr, sr = c[row], s[row]
+                start = centre + np.stack([cr * rs[0] - sr * rs[1], sr * rs[0] + cr * rs[1],
+                                           np.full(max_tries, rs[2])], axis=-1)
+                goal = centre + np.stack([cr * rg[0] - sr * rg[1], sr * rg[0] + cr * rg[1],
+                                          np.full(max_tries, rg[2])], axis=-1)
+                others = np.flatnonzero(tr.active[b])
+                d = tr.pos[b, others][None, :, :] - start[:, None, :]
+                sep = normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2],
+                                            pair_zone(sc.sep_h[i], sc.sep_h[others]),
+                                            pair_zone(sc.sep_v[i], sc.sep_v[others]))
+                ok = (sep >= 2.0).all(axis=1) & sc.workspace.contains(start) & sc.workspace.contains(goal)
+                if not ok.any():
+                    continue
+                k = int(np.argmax(ok))
+                ang = float(angles[row, k])
+                tr.pos[b, i], tr.goal[b, i] = start[k], goal[k]
+                tr.heading[b, i] = wrap_angle(sc.start_heading[i] + ang)
+                tr.goal_heading[b, i] = wrap_angle(sc.goal_heading[i] + ang)
+                tr.u[b, i], tr.w[b, i], tr.omega[b, i] = sc.limits.u_desired[i], 0.0, 0.0
+                tr.active[b, i] = True
+                tr.age[b, i] = 0
+                self._dist[b, i] = np.linalg.norm(goal[k] - start[k])
+                self.metrics.start[b, i] = start[k]
+                placed[b, i] = True
+        self._rel = None
+        return placed
