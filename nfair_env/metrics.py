@@ -87,7 +87,7 @@ class MetricsAccumulator:
 
     Attributes (B copies, N slots):
         start, arrival_pos: (B, N, 3). path_length, time_flown, level_time: (B, N).
-        effort: (B, N, 3) integrated |omega|, |w|, |u - u_d|. arrival_time: (B, N).
+        effort: (B, N, 3) integrated |u - u_d|, |w|, |omega| (in that order). arrival_time: (B, N).
         arrived, collided, left: (B, N) bool. min_sep, los_seconds, worst_intrusion, time: (B,).
         los_count, collisions, limit_violations, steps: (B,) int64.
         los_prev: (B, N, N) bool, pairs in LoS at the previous substep (dense path), or
@@ -117,6 +117,7 @@ class MetricsAccumulator:
         self.steps = np.zeros(b, np.int64)
         self.time = np.zeros(b)
         self.los_prev = np.zeros((b, n, n), bool)
+        self._los_prev_any = False
         self.los_keys: list[np.ndarray] = [np.zeros(0, np.int64) for _ in range(b)]
 
     def reset_copies(self, copies: np.ndarray, start_pos: np.ndarray, u_desired: np.ndarray) -> None:
@@ -134,25 +135,26 @@ class MetricsAccumulator:
         for b in np.atleast_1d(c):
             self.los_keys[int(b)] = np.zeros(0, np.int64)
 
-    def add_separation_dense(self, s: np.ndarray, los: np.ndarray, dt: float) -> None:
+    def add_separation_dense(self, smin: np.ndarray, los: np.ndarray | None, dt: float) -> None:
         """One substep of the dense path.
 
         Args:
-            s: (B, N, N) normalised separation of pairs of flying aircraft (symmetric, +inf
-                on the diagonal and for pairs with an inactive aircraft).
-            los: (B, N, N) bool, ``s < 1``.
+            smin: (B,) smallest normalised separation over the pairs of flying aircraft.
+            los: (B, N, N) bool, the pairs in LoS (``s < 1``, symmetric), or None when no
+                pair of any copy is in LoS.
         """
-        smin = s.min(axis=(1, 2))
         np.minimum(self.min_sep, smin, out=self.min_sep)
-        if los.any():
-            n_los = np.count_nonzero(los, axis=(1, 2)) // 2
-            new = np.count_nonzero(los & ~self.los_prev, axis=(1, 2)) // 2
+        if los is not None:
+            b = los.shape[0]
+            n_los = np.add.reduce(los.reshape(b, -1), axis=1) // 2
+            new = np.add.reduce((los & ~self.los_prev).reshape(b, -1), axis=1) // 2
             self.los_count += new
             self.los_seconds += dt * n_los
             np.maximum(self.worst_intrusion, np.where(n_los > 0, 1.0 - smin, 0.0), out=self.worst_intrusion)
             self.los_prev = los
-        elif self.los_prev.any():
-            self.los_prev = los
+        elif self._los_prev_any:
+            self.los_prev = np.zeros_like(self.los_prev)
+        self._los_prev_any = los is not None
 
     def add_separation_sparse(self, b: int, i: np.ndarray, j: np.ndarray, s: np.ndarray, dt: float) -> None:
         """One substep of copy ``b`` (sparse path): pairs (i < j) of flying aircraft with s < SEPARATION_CAP."""
@@ -191,9 +193,9 @@ class MetricsAccumulator:
             time_to_goal=_list(ttg),
             level_flight_fraction=_list(lvl),
             limit_violations=int(self.limit_violations[b]),
-            control_effort_omega=self.effort[b, :, 0].tolist(),
+            control_effort_omega=self.effort[b, :, 2].tolist(),
             control_effort_w=self.effort[b, :, 1].tolist(),
-            control_effort_u=self.effort[b, :, 2].tolist(),
+            control_effort_u=self.effort[b, :, 0].tolist(),
             mean_path_efficiency=_mean(eff),
             mean_time_to_goal=_mean(ttg),
             mean_level_flight_fraction=_mean(lvl),

@@ -23,6 +23,8 @@ observation is always finite and inside its space.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from .sim.kernels import DENSE_MAX_N, horizontal_distance, normalised_separation, pair_zone
@@ -101,47 +103,60 @@ def build_observations(
     sensing_radius: np.ndarray,
     k: int,
     clip: float,
-    rel: np.ndarray | None = None,
+    geometry: tuple | None = None,
+    pair_sh: np.ndarray | None = None,
+    pair_sv: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observations of every slot of B copies, (B, N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
 
+    Horizontal vectors are handled as complex numbers ``x + iy``: turning one into the
+    aircraft's heading frame (forward, left) is the product with ``exp(-i phi)``.
+
     Args:
-        pos: (B, N, 3). heading: (B, N) rad. vel: (B, N, 3) current velocities. u, w: (B, N).
-        goal: (B, N, 3). goal_heading: (B, N). active: (B, N) bool (inactive slots still get
-            their own features, but are never anyone's neighbour).
+        pos: (B, N, 3) C-contiguous float64. heading: (B, N) rad. vel: (B, N, 3) current
+            velocities. u, w: (B, N). goal: (B, N, 3) C-contiguous float64. goal_heading: (B, N).
+            active: (B, N) bool (inactive slots still get their own features, but are never
+            anyone's neighbour).
         static_own: (B, N, 5) the constant limit features (entries 8-12).
         u_desired: (B, N). sep_h, sep_v: (B, N). v_scale: (B,) S_h / S_v used to scale vertical
             distances. goal_scale: (B,) L_goal. sensing_radius: (B,) R_s. k: K. clip: bound.
-        rel: optional (B, N, N, 3) relative positions ``q_j - q_i`` of ``pos`` (reused from
-            the step's proximity test; dense path only).
+        geometry: optional (rxy, rz, dh, s), each (B, N, N), of ``pos``: ``[b, i, j]`` for
+            ``q_j - q_i`` (rxy complex horizontal, rz vertical), dh = |rxy|, s the normalised
+            separation; as the simulator's proximity test left them (dense path only).
+        pair_sh, pair_sv: optional (B, N, N) pair zones (computed from sep_h/sep_v if absent).
     """
     b, n = pos.shape[:2]
-    c, s = np.cos(heading), np.sin(heading)
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    goal = np.ascontiguousarray(goal, dtype=np.float64)
     out = np.empty((b, n, OWN_DIM + k * NEIGHBOUR_DIM), dtype=np.float64)
-    g = goal - pos
+    c, s = np.cos(heading), np.sin(heading)
+    rot = c - 1j * s  # exp(-i phi): world -> heading frame
     inv = (1.0 / goal_scale)[:, None]
-    gx, gy = g[..., 0], g[..., 1]
-    np.multiply(c * gx + s * gy, inv, out=out[..., 0])
-    np.multiply(c * gy - s * gx, inv, out=out[..., 1])
-    np.multiply(g[..., 2], (v_scale[:, None] * inv), out=out[..., 2])
-    own = out[..., 0:3]
-    np.sqrt(np.einsum("bnk,bnk->bn", own, own), out=out[..., 3])
+    pxy = pos[..., :2].view(np.complex128)[..., 0]
+    gxy = (goal[..., :2].view(np.complex128)[..., 0] - pxy) * (rot * inv)
+    out[..., 0:2].view(np.complex128)[..., 0] = gxy
+    gz = (goal[..., 2] - pos[..., 2]) * (v_scale[:, None] * inv)
+    out[..., 2] = gz
+    out[..., 3] = np.sqrt(gxy.real * gxy.real + gxy.imag * gxy.imag + gz * gz)
     dh = goal_heading - heading
-    np.sin(dh, out=out[..., 4])
-    np.cos(dh, out=out[..., 5])
-    np.divide(u, u_desired, out=out[..., 6])
-    np.divide(w, u_desired, out=out[..., 7])
+    out[..., 4] = np.sin(dh)
+    out[..., 5] = np.cos(dh)
+    inv_ud = 1.0 / u_desired
+    out[..., 6] = u * inv_ud
+    out[..., 7] = w * inv_ud
     out[..., 8:13] = static_own
     if k > 0 and n > 1:
         if n <= DENSE_MAX_N:
-            _dense_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k, rel)
+            _dense_neighbours(out, pxy, pos[..., 2], u * (c + 1j * s), w, rot, active, inv_ud, sep_h, sep_v,
+                              v_scale, sensing_radius, k, geometry, pair_sh, pair_sv)
         else:
             for bb in range(b):  # per copy: one spatial index each
                 _sparse_neighbours(out[bb], pos[bb], vel[bb], c[bb], s[bb], active[bb], u_desired[bb], sep_h[bb],
                                    sep_v[bb], float(v_scale[bb]), float(sensing_radius[bb]), k)
     else:
         out[..., OWN_DIM:] = 0.0
-    np.clip(out, -clip, clip, out=out)
+    np.minimum(out, clip, out=out)
+    np.maximum(out, -clip, out=out)
     return out.astype(np.float32)
 
 
@@ -162,30 +177,76 @@ def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, inv_radius) -> np.ndarray:
     return f
 
 
-def _dense_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k, rel=None) -> None:
-    b, n = pos.shape[:2]
-    rp = pos[:, None, :, :] - pos[:, :, None, :] if rel is None else rel  # (B, N, N, 3): [b, i, j] = q_j - q_i
+def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, v_scale, radius, k,
+                      geometry=None, pair_sh=None, pair_sv=None) -> None:
+    """K nearest neighbours from (B, N, N) matrices, written into ``out[..., OWN_DIM:]``.
+
+    Args: out (B, N, D); pxy (B, N) complex positions; pz (B, N); vxy (B, N) complex
+    horizontal velocities; vz (B, N); rot (B, N) exp(-i phi); the rest as
+    :func:`build_observations`.
+    """
+    b, n = pxy.shape
+    if geometry is None:
+        rxy = pxy[:, None, :] - pxy[:, :, None]
+        rz = pz[:, None, :] - pz[:, :, None]
+        dh = np.abs(rxy)
+        if pair_sh is None:
+            pair_sh = pair_zone(sep_h[:, :, None], sep_h[:, None, :])
+            pair_sv = pair_zone(sep_v[:, :, None], sep_v[:, None, :])
+        sn = normalised_separation(dh, rz, pair_sh, pair_sv)
+    else:
+        rxy, rz, dh, sn = geometry
     vs = v_scale[:, None, None]
-    d2 = rp[..., 0] ** 2 + rp[..., 1] ** 2 + (rp[..., 2] * vs) ** 2
-    ok = active[:, None, :] & active[:, :, None] & (d2 <= (radius * radius)[:, None, None])
-    ok.reshape(b, n * n)[:, :: n + 1] = False
-    d2 = np.where(ok, d2, np.inf)
+    rzs = rz * vs
+    d2 = dh * dh + rzs * rzs
+    ok = d2 <= (radius * radius)[:, None, None]
+    if not active.all():
+        ok &= active[:, None, :] & active[:, :, None]
+    ok &= _not_self(n)
     kk = min(k, n - 1)
-    order = np.argsort(d2, axis=2)[:, :, :kk] if kk < n else np.argsort(d2, axis=2)
-    present = np.take_along_axis(ok, order, axis=2)
-    rpk = np.take_along_axis(rp, order[..., None], axis=2)
-    flat = (order + (np.arange(b) * n)[:, None, None]).reshape(-1)
-    vel2 = vel.reshape(b * n, 3)
-    rvk = vel2[flat].reshape(b, n, kk, 3) - vel[:, :, None, :]
-    f = _pair_features(
-        rpk, rvk, c[..., None], s[..., None], ud[..., None],
-        pair_zone(sep_h[..., None], sep_h.reshape(-1)[flat].reshape(b, n, kk)),
-        pair_zone(sep_v[..., None], sep_v.reshape(-1)[flat].reshape(b, n, kk)),
-        vs, (1.0 / radius)[:, None, None],
-    )
-    f *= present[..., None]
-    out[..., OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM] = f.reshape(b, n, kk * NEIGHBOUR_DIM)
+    order = np.argsort(np.where(ok, d2, np.inf), axis=2)
+    if kk < n:
+        order = order[:, :, :kk]  # nearest first
+    flat = order + _row_base(b, n)  # index into the flattened (B * N * N) matrices
+    jflat = order + _copy_base(b, n)  # index into the flattened (B * N) per-aircraft arrays
+    inv_r = (1.0 / radius)[:, None, None]
+    f = out[..., OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM].reshape(b, n, kk, NEIGHBOUR_DIM)
+    rot_k = rot[..., None]
+    f[..., 0:2].view(np.complex128)[..., 0] = rxy.ravel()[flat] * (rot_k * inv_r)
+    f[..., 2] = rzs.ravel()[flat] * inv_r
+    iu = inv_ud[..., None]
+    f[..., 3:5].view(np.complex128)[..., 0] = (vxy.ravel()[jflat] - vxy[..., None]) * (rot_k * iu)
+    f[..., 5] = (vz.ravel()[jflat] - vz[..., None]) * iu
+    f[..., 6] = sn.ravel()[flat]
+    present = ok.ravel()[flat]
+    f[..., 7] = present
+    if not present.all():
+        f *= present[..., None]
     out[..., OWN_DIM + kk * NEIGHBOUR_DIM :] = 0.0
+
+
+@functools.lru_cache(maxsize=64)
+def _not_self(n: int) -> np.ndarray:
+    """(N, N) bool, False on the diagonal (read-only, cached)."""
+    m = ~np.eye(n, dtype=bool)
+    m.setflags(write=False)
+    return m
+
+
+@functools.lru_cache(maxsize=64)
+def _row_base(b: int, n: int) -> np.ndarray:
+    """(B, N, 1) offsets ``(b * N + i) * N`` of the rows of flattened (B, N, N) matrices (cached)."""
+    base = (np.arange(b * n, dtype=np.int64) * n).reshape(b, n, 1)
+    base.setflags(write=False)
+    return base
+
+
+@functools.lru_cache(maxsize=64)
+def _copy_base(b: int, n: int) -> np.ndarray:
+    """(B, 1, 1) offsets ``b * N`` of the copies in flattened (B, N) arrays (cached)."""
+    base = (np.arange(b, dtype=np.int64) * n).reshape(b, 1, 1)
+    base.setflags(write=False)
+    return base
 
 
 def _sparse_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k) -> None:

@@ -84,6 +84,12 @@ class StepOutput:
     episode_metrics: dict[int, EpisodeMetrics]
 
 
+def _norm3(v: np.ndarray) -> np.ndarray:
+    """(...,) Euclidean norm of (..., 3) vectors (one formula for every distance-to-goal)."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
 def _seed_list(seed: int | Sequence[int] | None, k: int) -> list[int | None]:
     """Per-copy seeds for ``k`` copies from None, an int (s + b) or a sequence of k ints."""
     if seed is None:
@@ -164,13 +170,21 @@ class Simulator:
         self._hist: list[dict[str, list]] = [{k: [] for k in _HISTORY_KEYS} for _ in range(b)]
         # per-copy constants derived from the scenarios (filled by _install)
         self._inv_step = np.ones((b, n))
-        self._effort_norm = np.ones((b, n, 3))
         self._level_tol = np.zeros(b)
         self._static_own = np.zeros((b, n, 5))
         self._v_scale = np.ones(b)
         self._goal_scale = np.ones(b)
         self._ws_r2 = np.ones(b)
+        self._act_base = np.zeros((b, n, 3))
+        self._act_hi = np.zeros((b, n, 3))
+        self._act_lo = np.zeros((b, n, 3))
+        self._lim_lo = np.zeros((b, n, 3))
+        self._lim_hi = np.zeros((b, n, 3))
+        self._effort_w = np.zeros((b, n, 3))
+        self._contact_in_zone = False
+        self._contact_in_zone_b = np.zeros(b, bool)
         if self.dense:
+            self._diag_inf = np.where(np.eye(n, dtype=bool), np.inf, 0.0)
             self._pair_sh = np.ones((b, n, n))
             self._pair_sv = np.ones((b, n, n))
             self._pair_contact = np.zeros((b, n, n))
@@ -251,8 +265,17 @@ class Simulator:
         ud = lim.u_desired
         sensing = float(self.scenarios.sensing_radius[b])
         self._inv_step[b] = 1.0 / (ud * sc.dt)
-        self._effort_norm[b] = np.stack(
-            [lim.omega_max, np.maximum(lim.climb_limit, -lim.descent_limit), lim.u_max - lim.u_min], axis=-1)
+        # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.actions_to_controls)
+        self._act_base[b] = np.stack([ud, np.zeros_like(ud), np.zeros_like(ud)], axis=-1)
+        self._act_hi[b] = np.stack([lim.u_max - ud, lim.climb_limit, lim.omega_max], axis=-1)
+        self._act_lo[b] = np.stack([ud - lim.u_min, -lim.descent_limit, lim.omega_max], axis=-1)
+        # limit check on the applied [u, alpha, omega], with dynamics.limit_violations' tolerance
+        tol_u = 1e-9 * np.maximum(np.abs(lim.u_max), np.abs(lim.u_min))
+        self._lim_lo[b] = np.stack([lim.u_min - tol_u, lim.descent_limit * (1 + 1e-9), -lim.omega_max * (1 + 1e-9)], -1)
+        self._lim_hi[b] = np.stack([lim.u_max + tol_u, lim.climb_limit * (1 + 1e-9), lim.omega_max * (1 + 1e-9)], -1)
+        # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
+        self._effort_w[b] = 1.0 / (3.0 * np.stack(
+            [lim.u_max - lim.u_min, np.maximum(lim.climb_limit, -lim.descent_limit), lim.omega_max], axis=-1))
         self._level_tol[b] = 1e-9 * float(np.max(ud))
         self._static_own[b] = np.stack(
             [lim.u_min / ud, lim.u_max / ud, np.tan(lim.climb_limit), np.tan(lim.descent_limit),
@@ -264,6 +287,9 @@ class Simulator:
             self._pair_sh[b] = pair_zone(sc.sep_h[:, None], sc.sep_h[None, :])
             self._pair_sv[b] = pair_zone(sc.sep_v[:, None], sc.sep_v[None, :])
             self._pair_contact[b] = lim.radius[:, None] + lim.radius[None, :]
+            zone = np.minimum(self._pair_sh[b], self._pair_sv[b])
+            self._contact_in_zone_b[b] = bool(np.all(self._pair_contact[b] <= zone))
+            self._contact_in_zone = bool(self._contact_in_zone_b.all())
 
     def _start_episodes(self, idx: np.ndarray) -> None:
         """Initial state of the copies ``idx`` from their installed scenarios (vectorised)."""
@@ -279,8 +305,7 @@ class Simulator:
         tr.time[idx] = 0.0
         tr.steps[idx] = 0
         tr.age[idx] = 0
-        d = sb.goal_pos[idx] - sb.start_pos[idx]
-        self._dist[idx] = np.linalg.norm(d, axis=-1)
+        self._dist[idx] = _norm3(sb.goal_pos[idx] - sb.start_pos[idx])
         self.metrics.reset_copies(idx, sb.start_pos[idx], sb.limits.u_desired[idx])
         self.rewards.terms[idx] = 0.0
         self._pending_reset[idx] = False
@@ -299,7 +324,8 @@ class Simulator:
         return build_observations(
             tr.pos, tr.heading, tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, self._static_own,
             sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
-            self.config.n_neighbours, float(self.config.obs_clip), rel=rel,
+            self.config.n_neighbours, float(self.config.obs_clip), geometry=rel,
+            pair_sh=self._pair_sh if self.dense else None, pair_sv=self._pair_sv if self.dense else None,
         )
 
     # ------------------------------------------------------------------ step
@@ -351,110 +377,156 @@ class Simulator:
         return StepOutput(obs, rewards, terminated, truncated, outcome, over, reset_now, final_obs, finished)
 
     def _advance(self, actions: np.ndarray, stepping: np.ndarray | None):
-        """Dynamics, proximity, rewards, terminations and metrics of one env step."""
-        tr, sb, mt, cfg = self.traffic, self.scenarios, self.metrics, self.config
-        lim = sb.limits
+        """Dynamics, proximity, rewards, terminations and metrics of one env step.
+
+        Written for few, large numpy calls: the controls are held over the substeps, so
+        everything that depends on them alone (chord length, climb, effort, limit checks)
+        is computed once per step, and the per-substep sums (distance closed, substeps
+        flown) are turned into reward terms and metrics once at the end.
+        """
+        tr, sb, mt = self.traffic, self.scenarios, self.metrics
         fly = tr.active.copy() if stepping is None else tr.active & stepping[:, None]
         was_active = fly.copy()
         all_active = bool(fly.all())
-        u, w, om = actions_to_controls(actions, lim)
+        b_, n = fly.shape
+        dt = sb.dt
+        substeps = self.config.substeps
+        # ---- action map (nfair_env.dynamics.actions_to_controls, on the packed (B, N, 3) array)
+        a = np.minimum(np.maximum(actions, -1.0), 1.0)
+        phys = self._act_base + a * np.where(a >= 0.0, self._act_hi, self._act_lo)  # [u, alpha, omega]
         if not all_active:
-            u *= fly
-            w *= fly
-            om *= fly
+            phys *= fly[..., None]
+        u, alpha, om = phys[..., 0], phys[..., 1], phys[..., 2]
+        au = np.abs(u)
+        w = np.tan(alpha) * au
         tr.u, tr.w, tr.omega = u, w, om
+        # ---- what the held controls fix for the whole step
+        dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
+        effort = np.einsum("bnk,bnk->bn", dev, self._effort_w)
+        aw = np.abs(w)
+        level_dt = (aw <= self._level_tol[:, None]) * dt
+        dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrals
+        viol = np.logical_or.reduce((phys < self._lim_lo) | (phys > self._lim_hi), axis=2)
+        if not all_active:
+            viol &= fly
+        viol = np.add.reduce(viol, axis=1)
+        speed3 = np.hypot(u, w) * dt
+        half = om * (0.5 * dt)
+        nz = half != 0.0
+        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=nz)
+        chord = u * dt * sinc
+        dz = w * dt
+        # ---- substeps
         terms = self.rewards.terms
         terms.fill(0.0)
-        dt = sb.dt
-        b_, n = fly.shape
         outcome = np.zeros((b_, n), dtype=np.int8)
-        speed3 = np.hypot(u, w) * dt
-        en = self._effort_norm
-        au = np.abs(u)
-        aom = np.abs(om)
-        aw = np.abs(w)
-        ud = lim.u_desired
-        du = np.abs(u - ud)
-        effort = (aom / en[..., 0] + np.abs(np.arctan2(w, au)) / en[..., 1] + du / en[..., 2]) / 3.0
-        effort_rate = np.stack([aom, aw, du], axis=-1)
-        level_dt = (aw <= self._level_tol[:, None]) * dt
-        viol = np.count_nonzero(limit_violations(u, w, om, lim) & fly, axis=1)
-        inv_step = self._inv_step
-        step_len = speed3 * inv_step
+        closed_sum = np.zeros((b_, n))
+        n_fly = np.zeros((b_, n)) if not all_active else None
+        n_alive = np.zeros(b_, np.int64)
         arr_r = sb.arrival_radius[:, None]
-        head_tol = sb.arrival_heading_tol[:, None]
-        for _ in range(cfg.substeps):
+        any_ended = False
+        collided_any = False
+        k_done = 0
+        pos = tr.pos
+        pxy = pos[..., :2].view(np.complex128)[..., 0]  # (B, N) x + iy, a view of tr.pos
+        for _ in range(substeps):
+            # model (1), exact: the chord of the arc along the mid-step heading (dynamics.step_dynamics)
+            mid = tr.heading + half
             if all_active:
-                ffly = 1.0
-                alive = 1
-                tr.pos, tr.heading = step_dynamics(tr.pos, tr.heading, u, w, om, dt)
+                pxy += chord * (np.cos(mid) + 1j * np.sin(mid))
+                pos[..., 2] += dz
+                tr.heading = (mid + half + np.pi) % (2.0 * np.pi) - np.pi
+                n_alive += 1
+                k_done += 1
             else:
-                alive = fly.any(axis=1)
+                alive = np.logical_or.reduce(fly, axis=1)
                 if not alive.any():
                     break
                 ffly = fly.astype(np.float64)
-                new_pos, new_head = step_dynamics(tr.pos, tr.heading, u, w, om, dt)
-                tr.pos = np.where(fly[..., None], new_pos, tr.pos)
-                tr.heading = np.where(fly, new_head, tr.heading)
-            tr.time += dt * alive
+                pxy += (chord * ffly) * (np.cos(mid) + 1j * np.sin(mid))
+                pos[..., 2] += dz * ffly
+                tr.heading = np.where(fly, (mid + half + np.pi) % (2.0 * np.pi) - np.pi, tr.heading)
+                n_alive += alive
+                n_fly += ffly
+            tr.time += dt * alive if not all_active else dt
             g = tr.goal - tr.pos
-            d_now = np.sqrt(np.einsum("bnk,bnk->bn", g, g))
-            closed = (self._dist - d_now) * inv_step
+            d_now = _norm3(g)
+            closed_sum += self._dist - d_now  # 0 for aircraft that did not move
             self._dist = d_now
-            terms[..., _PROGRESS] += closed * ffly
-            terms[..., _DETOUR] += (step_len - closed) * ffly
-            terms[..., _TIME] += ffly
-            terms[..., _EFFORT] += effort * ffly
-            fdt = ffly * dt
-            mt.path_length += speed3 * ffly
-            mt.time_flown += fdt
-            mt.level_time += level_dt * ffly
-            mt.effort += effort_rate * (fdt[..., None] if not all_active else fdt)
-            mt.limit_violations += viol * alive
-            mt.steps += alive
-            mt.time[:] = tr.time
             if self.dense:
-                in_los_any, collided, n_coll = self._proximity_dense(fly, all_active, dt)
+                los_any, collided, n_coll = self._proximity_dense(fly, all_active, dt)
             else:
-                in_los_any, collided, n_coll = self._proximity_sparse(fly, dt)
-            terms[..., _LOS] += in_los_any
-            herr = np.abs(wrap_angle(tr.heading - tr.goal_heading))
-            arrived = (d_now <= arr_r) & (herr <= head_tol)
-            arrived &= fly
-            inside = self._inside(tr.pos)
+                los_any, collided, n_coll = self._proximity_sparse(fly, dt)
+            if los_any is not None:
+                terms[..., _LOS] += los_any
+            # ---- terminations
+            near = d_now <= arr_r
+            if near.any():
+                herr = np.abs((tr.heading - tr.goal_heading + np.pi) % (2.0 * np.pi) - np.pi)
+                arrived = near & (herr <= sb.arrival_heading_tol[:, None]) & fly
+            else:
+                arrived = None
+            out = ~self._inside(tr.pos)
+            left = (out & fly) if out.any() else None
             if n_coll:
+                collided_any = True
                 mt.collisions += n_coll
-                arrived &= ~collided
-                left = fly & ~collided & ~arrived & ~inside
-            else:
-                left = fly & ~arrived & ~inside
-            if arrived.any() or left.any() or n_coll:
-                ended = arrived | left
+                if arrived is not None:
+                    arrived &= ~collided
+                if left is not None:
+                    left &= ~collided
+            if left is not None and arrived is not None:
+                left &= ~arrived
+            if arrived is not None or left is not None or n_coll:
+                ended = np.zeros((b_, n), bool)
                 if n_coll:
                     ended |= collided
                     outcome[collided] = COLLISION
                     terms[..., _COLLISION] += collided
                     mt.collided |= collided
-                outcome[arrived] = ARRIVED
-                outcome[left] = LEFT_WORKSPACE
-                terms[..., _ARRIVAL] += arrived
-                terms[..., _LEFT] += left
-                mt.arrived |= arrived
-                mt.left |= left
-                if arrived.any():
+                if arrived is not None:
+                    ended |= arrived
+                    outcome[arrived] = ARRIVED
+                    terms[..., _ARRIVAL] += arrived
+                    mt.arrived |= arrived
                     mt.arrival_time[arrived] = np.broadcast_to(tr.time[:, None], arrived.shape)[arrived]
                     mt.arrival_pos[arrived] = tr.pos[arrived]
-                fly = fly & ~ended
-                tr.active = tr.active & ~ended
-                all_active = False
+                if left is not None:
+                    ended |= left
+                    outcome[left] = LEFT_WORKSPACE
+                    terms[..., _LEFT] += left
+                    mt.left |= left
+                if ended.any():
+                    any_ended = True
+                    if all_active:  # from now on, count the substeps flown per slot
+                        n_fly = np.full((b_, n), float(k_done))
+                        all_active = False
+                    fly = fly & ~ended
+                    tr.active = tr.active & ~ended
             if self._record:
-                for b in np.flatnonzero(alive if not isinstance(alive, int) else np.ones(b_, bool)).tolist():
+                for b in np.flatnonzero(np.logical_or.reduce(was_active, axis=1)).tolist():
                     self._record_row(b)
+        del collided_any, any_ended
+        # ---- the step's sums -> reward terms and metrics
+        if n_fly is None:
+            n_fly = float(k_done) * was_active if stepping is not None else float(k_done)
+        terms[..., _PROGRESS] += closed_sum * self._inv_step
+        terms[..., _DETOUR] += (speed3 * n_fly - closed_sum) * self._inv_step
+        terms[..., _TIME] += n_fly
+        terms[..., _EFFORT] += effort * n_fly
+        fdt = n_fly * dt
+        mt.path_length += speed3 * n_fly
+        mt.time_flown += fdt
+        mt.level_time += level_dt * n_fly
+        mt.effort += dev * (fdt[..., None] if isinstance(fdt, np.ndarray) else fdt)
+        mt.limit_violations += viol * n_alive
+        mt.steps += n_alive
+        mt.time[:] = tr.time
         stepped = np.ones(b_, bool) if stepping is None else stepping
         tr.steps += stepped
         tr.age += stepped[:, None]
         terminated = was_active & ~fly
-        over = stepped & (tr.steps >= sb.max_steps) & fly.any(axis=1)
+        over = stepped & (tr.steps >= sb.max_steps) & np.logical_or.reduce(fly, axis=1)
         if over.any():
             truncated = fly & over[:, None]
             outcome[truncated] = TRUNCATED
@@ -464,22 +536,44 @@ class Simulator:
         return was_active, terminated, truncated, outcome
 
     def _proximity_dense(self, fly: np.ndarray, all_active: bool, dt: float):
-        """One substep of pairwise work on (B, N, N) matrices: LoS, collisions, metrics."""
-        rel = dense_relative(self.traffic.pos)
-        self._rel = rel
-        dh = horizontal_distance(rel[..., 0], rel[..., 1])
-        dz = rel[..., 2]
-        s = normalised_separation(dh, dz, self._pair_sh, self._pair_sv)
-        ok = self._not_self if all_active else (fly[:, :, None] & fly[:, None, :] & self._not_self)
-        s = np.where(ok, s, np.inf)
-        los = in_los(s)
-        self.metrics.add_separation_dense(s, los, dt)
-        coll = in_collision(dh, dz, self._pair_contact)
-        coll &= ok
-        n_coll_b = np.count_nonzero(coll, axis=(1, 2)) // 2
-        n_coll = int(n_coll_b.sum())
-        collided = coll.any(axis=2) if n_coll else None
-        return los.any(axis=2), collided, (n_coll_b if n_coll else 0)
+        """One substep of pairwise work on (B, N, N) matrices: LoS, collisions, separation metrics.
+
+        Horizontal relative positions are complex numbers ``(x_j - x_i) + i (y_j - y_i)``
+        (``abs`` is ``hypot``), which halves the calls. Leaves the geometry in ``self._rel`` =
+        (rxy complex, rz, dh, s), each (B, N, N), for the observations.
+        """
+        pos = self.traffic.pos
+        pxy = pos[..., :2].view(np.complex128)[..., 0]
+        pz = pos[..., 2]
+        rxy = pxy[:, None, :] - pxy[:, :, None]  # [b, i, j] = q_j - q_i
+        rz = pz[:, None, :] - pz[:, :, None]
+        dh = np.abs(rxy)
+        s = normalised_separation(dh, rz, self._pair_sh, self._pair_sv)
+        b = s.shape[0]
+        if all_active:
+            ok = None
+            sm = s + self._diag_inf
+        else:
+            ok = fly[:, :, None] & fly[:, None, :]
+            ok &= self._not_self
+            sm = np.where(ok, s, np.inf)
+        self._rel = (rxy, rz, dh, s)
+        smin = np.minimum.reduce(sm.reshape(b, -1), axis=1)
+        if (smin < 1.0).any():
+            los = in_los(sm)
+            self.metrics.add_separation_dense(smin, los, dt)
+            los_any = np.logical_or.reduce(los, axis=2)
+        else:
+            self.metrics.add_separation_dense(smin, None, dt)
+            los_any = None
+        if self._contact_in_zone and los_any is None:
+            return None, None, 0  # a collision would be a LoS: none this substep
+        coll = in_collision(dh, rz, self._pair_contact)
+        coll &= self._not_self if ok is None else ok
+        if not coll.any():
+            return los_any, None, 0
+        n_coll_b = np.add.reduce(coll.reshape(b, -1), axis=1) // 2
+        return los_any, np.logical_or.reduce(coll, axis=2), n_coll_b
 
     def _proximity_sparse(self, fly: np.ndarray, dt: float):
         """One substep of pairwise work with a spatial index per copy (N > DENSE_MAX_N)."""
@@ -612,7 +706,7 @@ class Simulator:
                 tr.u[b, i], tr.w[b, i], tr.omega[b, i] = sc.limits.u_desired[i], 0.0, 0.0
                 tr.active[b, i] = True
                 tr.age[b, i] = 0
-                self._dist[b, i] = np.linalg.norm(goal[k] - start[k])
+                self._dist[b, i] = _norm3(goal[k] - start[k])
                 self.metrics.start[b, i] = start[k]
                 placed[b, i] = True
         self._rel = None
