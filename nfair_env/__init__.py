@@ -3,6 +3,7 @@
 >>> import nfair_env
 >>> env = nfair_env.parallel_env(scenario="paper5")
 >>> obs, infos = env.reset(seed=0)
+>>> venv = nfair_env.vector_env("random_atc", num_envs=1024, n_aircraft=5)   # batched: (B, N, ...) arrays
 """
 
 from __future__ import annotations
@@ -13,6 +14,8 @@ from typing import Any
 from .config import EnvConfig
 from .env import NfairParallelEnv
 from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario
+from .sim import Simulator
+from .vector import NfairVectorEnv
 
 __version__ = "0.1.0"
 
@@ -38,6 +41,31 @@ def parallel_env(
     return NfairParallelEnv(scenario, config or EnvConfig(**cfg_kw), render_mode, scenario_options=kwargs)
 
 
+def split_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split keyword arguments into EnvConfig fields and scenario options."""
+    cfg = {k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS}
+    return cfg, {k: v for k, v in kwargs.items() if k not in _CONFIG_FIELDS}
+
+
+def vector_env(
+    scenario: str | Scenario = "paper5", num_envs: int = 1, config: EnvConfig | None = None,
+    autoreset_mode: str = "next_step", **kwargs: Any
+) -> NfairVectorEnv:
+    """Make the batched env: ``num_envs`` copies, arrays (B, N, ...) in and out.
+
+    Args:
+        scenario: a registered name, a JSON file path, or a Scenario.
+        num_envs: B, the number of copies (>= 1).
+        config: an :class:`EnvConfig`; or give its fields as keyword arguments.
+        autoreset_mode: "next_step" (Gymnasium's default), "same_step" or "disabled".
+        kwargs: EnvConfig fields and scenario options (e.g. ``n_aircraft``).
+    """
+    cfg_kw, options = split_kwargs(kwargs)
+    if config is not None and cfg_kw:
+        raise ValueError(f"give either config or its fields {sorted(cfg_kw)}, not both")
+    return NfairVectorEnv(scenario, num_envs, config or EnvConfig(**cfg_kw), autoreset_mode, options)
+
+
 def env(**kwargs: Any):
     """The AEC version (PettingZoo's parallel-to-AEC conversion)."""
     from pettingzoo.utils.conversions import parallel_to_aec
@@ -45,5 +73,5 @@ def env(**kwargs: Any):
     return parallel_to_aec(parallel_env(**kwargs))
 
 
-__all__ = ["EnvConfig", "NfairParallelEnv", "Scenario", "env", "list_scenarios", "load_scenario", "make_scenario",
-           "parallel_env", "raw_env", "__version__"]
+__all__ = ["EnvConfig", "NfairParallelEnv", "NfairVectorEnv", "Scenario", "Simulator", "env", "list_scenarios",
+           "load_scenario", "make_scenario", "parallel_env", "raw_env", "vector_env", "__version__"]

@@ -206,7 +206,8 @@ def test_residual_hook_obs_and_composition():
     ref = reference_actions(GoalStub(), env0)
     np.testing.assert_allclose(obs[:venv.n_aircraft, d:], ref, atol=1e-6)
     # zero residual -> the reference action is executed
-    np.testing.assert_allclose(hook.transform(0, env0, np.zeros((venv.n_aircraft, 3))), ref)
+    zeros = np.zeros((venv.n_copies, venv.n_aircraft, 3))
+    np.testing.assert_allclose(hook.transform(venv.sim, zeros)[0], ref)
     np.testing.assert_allclose(compose_actions(np.array([[0.9, 0, -0.95]]), np.array([[1.0, 2.0, -1.0]]), 0.3),
                                [[1.0, 0.3, -1.0]])
     for _ in range(30):  # bounded
@@ -396,13 +397,12 @@ def test_nf_residual_hook_with_case2_filter():
     venv.reset()
     for _ in range(40):  # bounded: max_steps 30, then the copy resets
         obs, _, done, infos = venv.step(np.ones((venv.num_envs, 3), np.float32))
-        mask = hook._override[0]
-        assert mask is not None and mask.shape == (venv.n_aircraft,)
+        mask = hook.override
+        assert mask is not None and mask.shape == (1, venv.n_aircraft)
         assert venv.observation_space.contains(obs[0])
     # where the filter is on, the executed action is the NF action itself
-    env = venv.envs[0]
-    hook._override[0] = np.ones(venv.n_aircraft, bool)
-    np.testing.assert_allclose(hook.transform(0, env, np.ones((venv.n_aircraft, 3))), hook._ref[0])
+    hook.override = np.ones((1, venv.n_aircraft), bool)
+    np.testing.assert_allclose(hook.transform(venv.sim, np.ones((1, venv.n_aircraft, 3))), hook.ref)
 
 
 def test_suite_seeds_are_held_out_from_training_seeds():

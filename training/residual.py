@@ -46,7 +46,7 @@ a reset just restarts that memory).
 from __future__ import annotations
 
 import importlib
-from typing import Any, Callable, Sequence
+from typing import Any, Callable
 
 import numpy as np
 from gymnasium import spaces
@@ -113,6 +113,22 @@ def reference_actions(policy: Any, env: Any) -> np.ndarray:
     for agent, action in policy.act(env).items():
         out[env.agent_index(agent)] = action
     return np.clip(out, -1.0, 1.0)
+
+
+def is_batched(policy: Any) -> bool:
+    """True for policies whose ``controls(traffic, scenarios)`` takes the whole batch (``batched = True``)."""
+    return bool(getattr(policy, "batched", False))
+
+
+def batch_reference_actions(policy: Any, sim: Any) -> np.ndarray:
+    """(B, N, 3) actions of a batched policy for every copy of ``sim`` (zeros where not flying)."""
+    from nfair_env.dynamics import controls_to_actions
+
+    tr = sim.traffic
+    c = policy.controls(tr, sim.scenarios)
+    a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sim.scenarios.limits).astype(np.float64)
+    a *= tr.active[..., None]
+    return a
 
 
 # ---------------------------------------------------------------------- composition
@@ -186,7 +202,9 @@ def extend_observation_space(base: spaces.Box) -> spaces.Box:
 class ResidualHook(SlotHook):
     """:class:`~training.vec_env.SlotHook` that turns SB3 actions into residuals on a reference.
 
-    One reference policy per env copy (policies keep per-env state). The reference action
+    A batched reference (``policy.batched``, e.g. the NF controller and the direct policy)
+    is one policy computing the whole batch in one call; any other :class:`Policy` gets one
+    instance per copy, acting on a :class:`~nfair_env.sim.CopyView`. The reference action
     is computed once per state, when the observation of that state is produced, cached, and
     used both as the observation extension and as the base of the next executed action.
 
@@ -196,6 +214,11 @@ class ResidualHook(SlotHook):
         obs_includes_nf_action: append the reference action to the observation.
         safety_sep: optional safety-filter threshold (normalised separation), None = off.
         safety_case2: safety filter on the NF's case-2 flag.
+
+    Attributes:
+        policies: the reference policies (one if batched, else one per copy).
+        ref: (B, N, 3) the cached reference actions of the current state.
+        override: (B, N) bool safety-filter mask of the current state, or None (filter off).
     """
 
     def __init__(self, policy_factory: PolicyFactory, scale: float = DEFAULT_SCALE,
@@ -211,48 +234,77 @@ class ResidualHook(SlotHook):
         self.safety_sep = safety_sep
         self.safety_case2 = bool(safety_case2)
         self.policies: list[Any] = []
-        self._override: list[np.ndarray | None] = []
-        self._ref: list[np.ndarray] = []
-        self._base_obs: list[np.ndarray] = []
+        self.batched = False
+        self.views: list[Any] = []
+        self.ref = np.zeros((0, 0, 3))
+        self.override: np.ndarray | None = None
         self.n_overridden = 0  #: actions replaced by the safety filter so far
 
     def observation_space(self, base: spaces.Box) -> spaces.Box:
         return extend_observation_space(base) if self.obs_includes_nf_action else base
 
-    def setup(self, envs: Sequence[Any]) -> None:
-        self.policies = [self.policy_factory() for _ in envs]
-        self._ref = [np.zeros((e.n_slots, 3)) for e in envs]
-        self._override = [None for _ in envs]
+    def setup(self, sim: Any) -> None:
+        from nfair_env.sim import CopyView
 
-    def on_reset(self, k: int, env: Any) -> None:
-        self.policies[k].reset(env)
+        first = self.policy_factory()
+        self.batched = is_batched(first)
+        self.policies = [first] if self.batched else [first] + [self.policy_factory() for _ in range(sim.num_envs - 1)]
+        self.views = [CopyView(sim, k) for k in range(sim.num_envs)]
+        self.ref = np.zeros((sim.num_envs, sim.n_aircraft, 3))
 
-    def on_respawn(self, k: int, env: Any, slots: np.ndarray) -> None:
-        pol = self.policies[k]
-        if hasattr(pol, "on_respawn"):
-            pol.on_respawn(env, slots)
+    def on_reset(self, sim: Any, copies: np.ndarray) -> None:
+        if not self.batched:  # batched policies follow resets through traffic.age / scenario_id
+            for k in np.asarray(copies).tolist():
+                self.policies[k].reset(self.views[k])
+
+    def on_respawn(self, sim: Any, mask: np.ndarray) -> None:
+        if self.batched:
+            return
+        for k in np.flatnonzero(mask.any(axis=1)).tolist():
+            pol = self.policies[k]
+            if hasattr(pol, "on_respawn"):
+                pol.on_respawn(self.views[k], np.flatnonzero(mask[k]))
+            else:
+                pol.reset(self.views[k])
+
+    def observe(self, sim: Any, obs: np.ndarray) -> np.ndarray:
+        b, n = obs.shape[:2]
+        if self.batched:
+            pol = self.policies[0]
+            self.ref = batch_reference_actions(pol, sim)
+            if self.safety_sep is not None or self.safety_case2:
+                mask = safety_mask(obs.reshape(b * n, -1), self.safety_sep).reshape(b, n)
+                if self.safety_case2:
+                    flags = getattr(getattr(pol, "last", None), "case2", None)
+                    if flags is not None and np.shape(flags) == (b, n):
+                        mask |= np.asarray(flags, bool)
+                self.override = mask
         else:
-            pol.reset(env)
-
-    def observe(self, k: int, env: Any, obs: np.ndarray) -> np.ndarray:
-        pol = self.policies[k]
-        ref = reference_actions(pol, env)
-        self._ref[k] = ref
-        self._override[k] = override_mask(pol, env, obs, self.safety_sep, self.safety_case2)
+            ref = np.zeros((b, n, 3))
+            masks = []
+            for k in range(b):  # non-batched references only: one policy per copy
+                pol, view = self.policies[k], self.views[k]
+                ref[k] = reference_actions(pol, view)
+                masks.append(override_mask(pol, view, obs[k], self.safety_sep, self.safety_case2))
+            self.ref = ref
+            self.override = None if masks[0] is None else np.stack(masks)
         if not self.obs_includes_nf_action:
             return obs
-        return np.concatenate([obs, ref.astype(np.float32)], axis=1)
+        return np.concatenate([obs, self.ref.astype(np.float32)], axis=2)
 
-    def terminal(self, k: int, env: Any, obs: np.ndarray, slots: np.ndarray) -> np.ndarray:
+    def terminal(self, sim: Any, obs: np.ndarray, copies: np.ndarray, slots: np.ndarray) -> np.ndarray:
         if not self.obs_includes_nf_action:
             return obs
-        return np.concatenate([obs, self._ref[k][slots].astype(np.float32)], axis=1)
+        return np.concatenate([obs, self.ref[copies, slots].astype(np.float32)], axis=1)
 
-    def transform(self, k: int, env: Any, actions: np.ndarray) -> np.ndarray:
-        override = self._override[k]
+    def transform(self, sim: Any, actions: np.ndarray) -> np.ndarray:
+        override = self.override
         if override is not None:
             self.n_overridden += int(override.sum())
-        return compose_actions(self._ref[k], actions, self.scale, override)
+        b, n = actions.shape[:2]
+        out = compose_actions(self.ref.reshape(b * n, 3), actions.reshape(b * n, 3), self.scale,
+                              None if override is None else override.reshape(-1))
+        return out.reshape(b, n, 3)
 
 
 # ---------------------------------------------------------------------- initialisation

@@ -1,10 +1,10 @@
-"""SB3 ``VecEnv`` adapter: one VecEnv slot per aircraft slot, over one or more env copies.
+"""SB3 ``VecEnv`` adapter: one VecEnv slot per aircraft slot, over B copies of the batched simulator.
 
-:class:`NfairVecEnv` runs ``n_envs`` copies of ``nfair_env.parallel_env(scenario, **env_kwargs)``
-and exposes every aircraft slot of every copy as one SB3 environment, so that one policy is
-shared by all aircraft (parameter sharing). ``num_envs = n_envs * N``; slot ``k * N + i`` is
-aircraft ``i`` of copy ``k``. It steps the copies through their vectorised
-``step_slots`` (no per-agent dicts).
+:class:`NfairVecEnv` is a reshape of one :class:`nfair_env.sim.Simulator` with ``n_envs``
+copies (B) of ``scenario``: every aircraft slot of every copy is one SB3 environment, so one
+policy is shared by all aircraft (parameter sharing). ``num_envs = n_envs * N``; slot
+``k * N + i`` is aircraft ``i`` of copy ``k``. One step is one batched simulator step (no
+loop over copies, no per-agent dicts); only the slots that end are handled one by one.
 
 Per-aircraft episode semantics (what SB3's PPO/SAC buffers see):
 
@@ -35,9 +35,9 @@ Seeding: :meth:`seed` (called by ``PPO(..., seed=s)``) builds one ``numpy`` gene
 from ``SeedSequence(s)``; every reset of a copy (the first and the automatic ones) draws its
 ``reset(seed=...)`` from that copy's generator, so runs with the same seed are identical.
 
-Hooks: ``action_transform(env_copy, actions (N, 3)) -> (N, 3)`` is applied to a copy's
+Hooks: ``action_transform(sim, actions (B, N, 3)) -> (B, N, 3)`` is applied to the batch's
 actions before it is stepped; a :class:`SlotHook` (used by :mod:`training.residual`) can also
-extend the observation and follow resets and respawns.
+extend the observation and follow resets and respawns, on the whole batch at once.
 """
 
 from __future__ import annotations
@@ -49,7 +49,9 @@ from gymnasium import spaces
 from stable_baselines3.common.vec_env import VecEnv
 from stable_baselines3.common.vec_env.base_vec_env import VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
-ActionTransform = Callable[[Any, np.ndarray], np.ndarray]
+from nfair_env.sim import OUTCOME_NAMES, CopyView, Simulator
+
+ActionTransform = Callable[[Simulator, np.ndarray], np.ndarray]
 
 
 #: Evaluation suites' held-out seeds lie in [HELD_OUT_MIN, HELD_OUT_MAX) (``training.suites``);
@@ -57,59 +59,61 @@ ActionTransform = Callable[[Any, np.ndarray], np.ndarray]
 HELD_OUT_MIN = 10_000
 HELD_OUT_MAX = 2**20
 
-class SlotHook:
-    """Per-copy hook into :class:`NfairVecEnv` (no-op defaults; see :mod:`training.residual`).
 
-    Methods get the copy index ``k`` and the copy's env. Call order per copy: ``on_reset``
-    after each ``env.reset``; before a step ``transform``; after the step ``terminal`` for the
-    slots that ended (their terminal observations), ``on_respawn`` after a successful respawn;
-    then ``observe`` on the observations that are returned for the current state.
+class SlotHook:
+    """Hook into :class:`NfairVecEnv`, called on the whole batch (no-op defaults; see :mod:`training.residual`).
+
+    Call order per step: ``transform`` on the policy's actions; the simulator steps;
+    ``terminal`` on the terminal observations of the slots that ended; then resets
+    (``on_reset``) and respawns (``on_respawn``); then ``observe`` on the observations
+    returned for the current state.
     """
 
     def observation_space(self, base: spaces.Box) -> spaces.Box:
         return base
 
-    def setup(self, envs: Sequence[Any]) -> None:
-        """Called once with the env copies before the first reset."""
+    def setup(self, sim: Simulator) -> None:
+        """Called once with the simulator before the first reset."""
 
-    def on_reset(self, k: int, env: Any) -> None:
-        """Copy ``k`` was reset."""
+    def on_reset(self, sim: Simulator, copies: np.ndarray) -> None:
+        """The copies ``copies`` (index array) were reset."""
 
-    def on_respawn(self, k: int, env: Any, slots: np.ndarray) -> None:
-        """New aircraft were placed into ``slots`` of copy ``k``."""
+    def on_respawn(self, sim: Simulator, mask: np.ndarray) -> None:
+        """New aircraft were placed into the (B, N) ``mask`` slots."""
 
-    def observe(self, k: int, env: Any, obs: np.ndarray) -> np.ndarray:
-        """(N, obs_dim) observations of the current state of copy ``k`` -> returned observations."""
+    def observe(self, sim: Simulator, obs: np.ndarray) -> np.ndarray:
+        """(B, N, obs_dim) observations of the current state -> returned observations (B, N, obs_dim')."""
         return obs
 
-    def terminal(self, k: int, env: Any, obs: np.ndarray, slots: np.ndarray) -> np.ndarray:
-        """(m, obs_dim) terminal observations of ``slots`` (that just ended) -> returned ones."""
+    def terminal(self, sim: Simulator, obs: np.ndarray, copies: np.ndarray, slots: np.ndarray) -> np.ndarray:
+        """(M, obs_dim) terminal observations of the slots (copies[m], slots[m]) that just ended -> returned ones."""
         return obs
 
-    def transform(self, k: int, env: Any, actions: np.ndarray) -> np.ndarray:
-        """(N, 3) policy actions of copy ``k`` -> (N, 3) actions to step with."""
+    def transform(self, sim: Simulator, actions: np.ndarray) -> np.ndarray:
+        """(B, N, 3) policy actions -> (B, N, 3) actions to step with."""
         return actions
 
 
 class NfairVecEnv(VecEnv):
-    """SB3 ``VecEnv`` over ``n_envs`` copies of an nfair parallel env, one slot per aircraft.
+    """SB3 ``VecEnv`` over ``n_envs`` copies of the batched simulator, one slot per aircraft.
 
     Args:
         scenario: scenario name, JSON path or :class:`nfair_env.Scenario` (as ``parallel_env``).
-        n_envs: number of env copies (>= 1).
+        n_envs: number of copies B (>= 1).
         env_kwargs: keyword arguments of ``nfair_env.parallel_env`` (EnvConfig fields such as
             ``substeps``/``max_steps`` and scenario options such as ``n_aircraft``).
         respawn: continuous traffic (True, training) or faithful episodes (False); see the
             module docstring for the exact ``done`` semantics.
-        action_transform: optional ``f(env_copy, actions (N, 3)) -> (N, 3)`` applied before
+        action_transform: optional ``f(sim, actions (B, N, 3)) -> (B, N, 3)`` applied before
             stepping (after the hook's ``transform``).
         hook: optional :class:`SlotHook`.
         seed: optional seed (same as calling :meth:`seed` before the first reset).
-        envs: ready-made env copies instead of building them (all must have the same N).
 
     Attributes:
-        envs: the env copies. n_aircraft: N slots per copy. base_observation_space: the env's
-        per-agent Box (``observation_space`` may be extended by the hook).
+        sim: the :class:`~nfair_env.sim.Simulator`. envs: one read-only
+        :class:`~nfair_env.sim.CopyView` per copy. n_aircraft: N slots per copy.
+        base_observation_space: the env's per-agent Box (``observation_space`` may be
+        extended by the hook).
     """
 
     def __init__(
@@ -121,38 +125,33 @@ class NfairVecEnv(VecEnv):
         action_transform: ActionTransform | None = None,
         hook: SlotHook | None = None,
         seed: int | None = None,
-        envs: Sequence[Any] | None = None,
     ) -> None:
-        if envs is None:
-            import nfair_env
+        import nfair_env
 
-            if not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-                raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
-            envs = [nfair_env.parallel_env(scenario, **dict(env_kwargs or {})) for _ in range(int(n_envs))]
-        self.envs = list(envs)
-        if not self.envs:
-            raise ValueError("need at least one env copy")
-        self.n_copies = len(self.envs)
-        self.n_aircraft = int(self.envs[0].n_slots)
-        if any(e.n_slots != self.n_aircraft for e in self.envs):
-            raise ValueError("all env copies must have the same number of aircraft slots")
-        self.scenario = scenario
+        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
+            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         self.env_kwargs = dict(env_kwargs or {})
+        cfg_kw, options = nfair_env.split_kwargs(self.env_kwargs)
+        self.sim = Simulator(scenario, int(n_envs), nfair_env.EnvConfig(**cfg_kw), options, autoreset_mode="disabled")
+        self.n_copies = self.sim.num_envs
+        self.n_aircraft = self.sim.n_aircraft
+        self.envs = [CopyView(self.sim, k) for k in range(self.n_copies)]
+        self.scenario = scenario
         self.respawn = bool(respawn)
         self.action_transform = action_transform
         self.hook = hook if hook is not None else SlotHook()
-        self.base_observation_space = self.envs[0].observation_space(self.envs[0].possible_agents[0])
+        clip = float(self.sim.config.obs_clip)
+        self.base_observation_space = spaces.Box(-clip, clip, (self.sim.obs_dim,), np.float32)
         obs_space = self.hook.observation_space(self.base_observation_space)
         act_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.render_mode = getattr(self.envs[0], "render_mode", None)
+        self.render_mode = None
         super().__init__(self.n_copies * self.n_aircraft, obs_space, act_space)
         self._obs_dim = int(np.prod(obs_space.shape))
         self._actions: np.ndarray | None = None
         self._rngs: list[np.random.Generator] | None = None
         self._seed_value: int | None = None
         self._dead = np.zeros((self.n_copies, self.n_aircraft), bool)
-        self._obs = np.zeros((self.num_envs, self._obs_dim), np.float32)
-        self.hook.setup(self.envs)
+        self.hook.setup(self.sim)
         if seed is not None:
             self.seed(seed)
 
@@ -179,91 +178,90 @@ class NfairVecEnv(VecEnv):
                 return s
         raise RuntimeError("could not draw a training seed outside the held-out band")
 
-    def _reset_copy(self, k: int) -> np.ndarray:
-        env = self.envs[k]
-        env.reset(seed=self._next_seed(k))
-        self._dead[k] = False
-        self.hook.on_reset(k, env)
-        return self.hook.observe(k, env, env.observe_slots())
+    def _reset_copies(self, copies: np.ndarray) -> None:
+        """Reset the copies ``copies`` with seeds from their own generators."""
+        self.sim.reset(seed=[self._next_seed(int(k)) for k in copies], copies=copies)
+        self._dead[copies] = False
+        self.hook.on_reset(self.sim, copies)
 
     def reset(self) -> VecEnvObs:
-        n = self.n_aircraft
-        for k in range(self.n_copies):
-            self._obs[k * n:(k + 1) * n] = self._reset_copy(k)
+        self._reset_copies(np.arange(self.n_copies))
+        obs = self.hook.observe(self.sim, self.sim.observe())
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
-        return self._obs.copy()
+        return obs.reshape(self.num_envs, self._obs_dim).astype(np.float32, copy=True)
 
     # ------------------------------------------------------------------ step
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 3)
+        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.n_copies, self.n_aircraft, 3)
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("call step_async() before step_wait()")
-        n = self.n_aircraft
-        rewards = np.zeros(self.num_envs, np.float32)
-        dones = np.zeros(self.num_envs, bool)
-        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
-        acts_all = np.clip(self._actions, -1.0, 1.0)
+        sim, hook, n = self.sim, self.hook, self.n_aircraft
+        acts = np.minimum(np.maximum(self._actions, -1.0), 1.0)
         self._actions = None
-        for k, env in enumerate(self.envs):
-            lo = k * n
-            acts = self.hook.transform(k, env, acts_all[lo:lo + n])
-            if self.action_transform is not None:
-                acts = self.action_transform(env, acts)
-            obs, rew, term, trunc, env_infos = env.step_slots(acts)
-            obs = self.hook.observe(k, env, obs) if not (term | trunc).any() else obs
-            rewards[lo:lo + n] = rew
-            ended = np.flatnonzero(term | trunc)
-            if ended.size:
-                term_obs = self.hook.terminal(k, env, obs[ended], ended)
-                for m, i in enumerate(ended):
-                    info = infos[lo + i]
-                    info.update(env_infos.get(int(i), {}))
-                    info["terminal_observation"] = np.asarray(term_obs[m], np.float32)
-                    info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-                    dones[lo + i] = True
-                obs = self._after_end(k, env, obs, ended, infos, dones)
-            if not self.respawn and self._dead[k].any():
-                obs = np.array(obs, copy=True)
-                obs[self._dead[k]] = 0.0
-                for i in np.flatnonzero(self._dead[k] & ~dones[lo:lo + n]):
-                    infos[lo + i]["dead"] = True
-            self._obs[lo:lo + n] = obs
-        return self._obs.copy(), rewards, dones, infos
+        acts = hook.transform(sim, acts)
+        if self.action_transform is not None:
+            acts = self.action_transform(sim, acts)
+        out = sim._step(np.asarray(acts, dtype=np.float64))
+        rewards = out.rewards.reshape(-1).astype(np.float32)
+        ended = out.terminated | out.truncated
+        dones = ended.reshape(-1).copy()
+        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
+        if dones.any():
+            self._handle_ended(out, ended, infos, dones)
+            obs = hook.observe(sim, sim.observe())
+        else:
+            obs = hook.observe(sim, out.obs)
+        if not self.respawn and self._dead.any():
+            obs = np.array(obs, copy=True)
+            obs[self._dead] = 0.0
+            for k in np.flatnonzero((self._dead & ~ended).reshape(-1)).tolist():
+                infos[k]["dead"] = True
+        return obs.reshape(self.num_envs, self._obs_dim).astype(np.float32, copy=True), rewards, dones, infos
 
-    def _after_end(self, k, env, obs, ended, infos, dones) -> np.ndarray:
-        """Handle the slots of copy ``k`` that just ended; return the copy's next observations."""
-        n, lo = self.n_aircraft, k * self.n_aircraft
-        live = np.zeros(n, bool)
-        live[[env.agent_index(a) for a in env.agents]] = True
-        if not live.any():  # the whole copy is over
-            return self._reset_copy(k)
-        if not self.respawn:
-            self._dead[k, ended] = True
-            return self.hook.observe(k, env, obs)
-        placed = env.respawn(ended)
-        if placed.all():
-            self.hook.on_respawn(k, env, ended)
-            return self.hook.observe(k, env, env.observe_slots())
-        # a respawn failed: cut the copy (others truncated with their current observation)
-        others = np.flatnonzero(live & ~np.isin(np.arange(n), ended))
-        if others.size:
-            term_obs = self.hook.terminal(k, env, obs[others], others)
-            for m, i in enumerate(others):
-                info = infos[lo + i]
-                info.update({"outcome": "truncated", "respawn_failed": True})
-                info["terminal_observation"] = np.asarray(term_obs[m], np.float32)
-                info["TimeLimit.truncated"] = True
-                dones[lo + i] = True
-        return self._reset_copy(k)
+    def _handle_ended(self, out, ended: np.ndarray, infos: list[dict], dones: np.ndarray) -> None:
+        """Infos of the slots that ended, then resets / respawns of their copies."""
+        sim, n = self.sim, self.n_aircraft
+        cb, sl = np.nonzero(ended)
+        term_obs = self.hook.terminal(sim, out.obs[cb, sl], cb, sl)
+        for m, (k, i) in enumerate(zip(cb.tolist(), sl.tolist())):  # only the slots that ended
+            info = infos[k * n + i]
+            info["outcome"] = OUTCOME_NAMES[int(out.outcome[k, i])]
+            info["reward_terms"] = sim.reward_breakdown(k, i)
+            if k in out.episode_metrics:
+                info["episode_metrics"] = out.episode_metrics[k].to_dict()
+            info["terminal_observation"] = np.asarray(term_obs[m], np.float32)
+            info["TimeLimit.truncated"] = bool(out.truncated[k, i] and not out.terminated[k, i])
+        over = out.episode_over.copy()
+        if self.respawn:
+            want = ended & ~over[:, None]
+            if want.any():
+                placed = sim.respawn(want)
+                if placed.any():
+                    self.hook.on_respawn(sim, placed)
+                failed = np.flatnonzero((want & ~placed).any(axis=1))
+                for k in failed.tolist():  # a respawn failed: cut the copy (others truncated as they are)
+                    others = np.flatnonzero(sim.traffic.active[k] & ~want[k])
+                    if others.size:
+                        cut_obs = self.hook.terminal(sim, out.obs[k, others], np.full(others.size, k), others)
+                        for m, i in enumerate(others.tolist()):
+                            info = infos[k * n + i]
+                            info.update({"outcome": "truncated", "respawn_failed": True})
+                            info["terminal_observation"] = np.asarray(cut_obs[m], np.float32)
+                            info["TimeLimit.truncated"] = True
+                            dones[k * n + i] = True
+                over[failed] = True
+        else:
+            self._dead |= ended & ~over[:, None]
+        if over.any():
+            self._reset_copies(np.flatnonzero(over))
 
     # ------------------------------------------------------------------ misc API
     def close(self) -> None:
-        for env in self.envs:
-            env.close()
+        """Nothing to release."""
 
     def _copies(self, indices: VecEnvIndices) -> list[int]:
         """Copy index for each requested slot index."""
@@ -276,16 +274,17 @@ class NfairVecEnv(VecEnv):
         return [i // self.n_aircraft for i in idx]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
-        """Attribute of the env copy of each requested slot (one entry per slot)."""
-        return [getattr(self.envs[k], attr_name) for k in self._copies(indices)]
+        """Attribute of the copy view of each requested slot (one entry per slot)."""
+        return [getattr(self.envs[k], attr_name, None) if attr_name == "render_mode"
+                else getattr(self.envs[k], attr_name) for k in self._copies(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
-        """Set an attribute on the env copies of the requested slots (once per copy)."""
+        """Set an attribute on the copy views of the requested slots (once per copy)."""
         for k in sorted(set(self._copies(indices))):
             setattr(self.envs[k], attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
-        """Call a method once per distinct copy; the result is repeated for each requested slot."""
+        """Call a method once per distinct copy view; the result is repeated for each requested slot."""
         copies = self._copies(indices)
         results = {k: getattr(self.envs[k], method_name)(*method_args, **method_kwargs) for k in sorted(set(copies))}
         return [results[k] for k in copies]
@@ -294,8 +293,8 @@ class NfairVecEnv(VecEnv):
         return [False for _ in self._copies(indices)]
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        """One frame per env copy (not per slot); needs ``render_mode="rgb_array"``."""
-        return [env.render() for env in self.envs]
+        """Rendering is not available on the batched adapter (render a PettingZoo env instead)."""
+        return [None for _ in range(self.n_copies)]
 
     def copy_and_slot(self, index: int) -> tuple[int, int]:
         """(copy index, aircraft slot) of VecEnv slot ``index``."""

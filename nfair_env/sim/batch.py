@@ -468,7 +468,7 @@ class Simulator:
                 arrived = None
             out = ~self._inside(tr.pos)
             left = (out & fly) if out.any() else None
-            if n_coll:
+            if collided is not None:
                 collided_any = True
                 mt.collisions += n_coll
                 if arrived is not None:
@@ -477,9 +477,9 @@ class Simulator:
                     left &= ~collided
             if left is not None and arrived is not None:
                 left &= ~arrived
-            if arrived is not None or left is not None or n_coll:
+            if arrived is not None or left is not None or collided is not None:
                 ended = np.zeros((b_, n), bool)
-                if n_coll:
+                if collided is not None:
                     ended |= collided
                     outcome[collided] = COLLISION
                     terms[..., _COLLISION] += collided
@@ -567,11 +567,11 @@ class Simulator:
             self.metrics.add_separation_dense(smin, None, dt)
             los_any = None
         if self._contact_in_zone and los_any is None:
-            return None, None, 0  # a collision would be a LoS: none this substep
+            return None, None, None  # a collision would be a LoS: none this substep
         coll = in_collision(dh, rz, self._pair_contact)
         coll &= self._not_self if ok is None else ok
         if not coll.any():
-            return los_any, None, 0
+            return los_any, None, None
         n_coll_b = np.add.reduce(coll.reshape(b, -1), axis=1) // 2
         return los_any, np.logical_or.reduce(coll, axis=2), n_coll_b
 
@@ -601,7 +601,7 @@ class Simulator:
                 n_coll[b] = cp.shape[0]
         if n_coll.any():
             return in_los_any, collided, n_coll
-        return in_los_any, None, 0
+        return in_los_any, None, None
 
     def _inside(self, pos: np.ndarray) -> np.ndarray:
         """(B, N) bool: positions inside each copy's workspace (sphere or cylinder)."""
