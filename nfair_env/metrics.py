@@ -100,10 +100,13 @@ class MetricsAccumulator:
         self.start = np.zeros((b, n, 3))
         self.arrival_pos = np.full((b, n, 3), np.nan)
         self.u_desired = np.ones((b, n))
-        self.path_length = np.zeros((b, n))
-        self.time_flown = np.zeros((b, n))
-        self.level_time = np.zeros((b, n))
-        self.effort = np.zeros((b, n, 3))
+        #: (B, N, 6) packed motion integrals: path length, time flown, level time, effort (3);
+        #: the four fields below are views of it.
+        self.motion = np.zeros((b, n, 6))
+        self.path_length = self.motion[..., 0]
+        self.time_flown = self.motion[..., 1]
+        self.level_time = self.motion[..., 2]
+        self.effort = self.motion[..., 3:6]
         self.arrival_time = np.full((b, n), np.nan)
         self.arrived = np.zeros((b, n), bool)
         self.collided = np.zeros((b, n), bool)
@@ -127,7 +130,7 @@ class MetricsAccumulator:
         self.u_desired[c] = u_desired
         self.arrival_pos[c] = np.nan
         self.arrival_time[c] = np.nan
-        for a in (self.path_length, self.time_flown, self.level_time, self.effort, self.los_seconds,
+        for a in (self.motion, self.los_seconds,
                   self.worst_intrusion, self.time, self.los_count, self.collisions, self.limit_violations,
                   self.steps, self.arrived, self.collided, self.left, self.los_prev):
             a[c] = 0

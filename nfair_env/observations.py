@@ -27,6 +27,7 @@ import functools
 
 import numpy as np
 
+from .sim.scratch import Scratch
 from .sim.kernels import DENSE_MAX_N, horizontal_distance, normalised_separation, pair_zone
 
 OWN_DIM = 13
@@ -90,7 +91,7 @@ def build_observations(
     heading: np.ndarray,
     vel: np.ndarray,
     u: np.ndarray,
-    w: np.ndarray,
+    w_vert: np.ndarray,
     goal: np.ndarray,
     goal_heading: np.ndarray,
     active: np.ndarray,
@@ -106,6 +107,7 @@ def build_observations(
     geometry: tuple | None = None,
     pair_sh: np.ndarray | None = None,
     pair_sv: np.ndarray | None = None,
+    scratch: Scratch | None = None,
 ) -> np.ndarray:
     """Observations of every slot of B copies, (B, N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
 
@@ -114,7 +116,7 @@ def build_observations(
 
     Args:
         pos: (B, N, 3) C-contiguous float64. heading: (B, N) rad. vel: (B, N, 3) current
-            velocities. u, w: (B, N). goal: (B, N, 3) C-contiguous float64. goal_heading: (B, N).
+            velocities. u, w_vert: (B, N) horizontal and vertical speed. goal: (B, N, 3) C-contiguous float64. goal_heading: (B, N).
             active: (B, N) bool (inactive slots still get their own features, but are never
             anyone's neighbour).
         static_own: (B, N, 5) the constant limit features (entries 8-12).
@@ -124,11 +126,14 @@ def build_observations(
             ``q_j - q_i`` (rxy complex horizontal, rz vertical), dh = |rxy|, s the normalised
             separation; as the simulator's proximity test left them (dense path only).
         pair_sh, pair_sv: optional (B, N, N) pair zones (computed from sep_h/sep_v if absent).
+        scratch: optional :class:`~nfair_env.sim.scratch.Scratch` for the work arrays.
     """
     b, n = pos.shape[:2]
     pos = np.ascontiguousarray(pos, dtype=np.float64)
     goal = np.ascontiguousarray(goal, dtype=np.float64)
-    out = np.empty((b, n, OWN_DIM + k * NEIGHBOUR_DIM), dtype=np.float64)
+    w = scratch if scratch is not None else Scratch()
+    dim = OWN_DIM + k * NEIGHBOUR_DIM
+    out = w.get("obs", (b, n, dim))
     c, s = np.cos(heading), np.sin(heading)
     rot = c - 1j * s  # exp(-i phi): world -> heading frame
     inv = (1.0 / goal_scale)[:, None]
@@ -142,13 +147,14 @@ def build_observations(
     out[..., 4] = np.sin(dh)
     out[..., 5] = np.cos(dh)
     inv_ud = 1.0 / u_desired
+    w_ = w_vert
     out[..., 6] = u * inv_ud
-    out[..., 7] = w * inv_ud
+    out[..., 7] = w_ * inv_ud
     out[..., 8:13] = static_own
     if k > 0 and n > 1:
         if n <= DENSE_MAX_N:
-            _dense_neighbours(out, pxy, pos[..., 2], u * (c + 1j * s), w, rot, active, inv_ud, sep_h, sep_v,
-                              v_scale, sensing_radius, k, geometry, pair_sh, pair_sv)
+            _dense_neighbours(out, pxy, pos[..., 2], u * (c + 1j * s), w_, rot, active, inv_ud, sep_h, sep_v,
+                              v_scale, sensing_radius, k, geometry, pair_sh, pair_sv, w)
         else:
             for bb in range(b):  # per copy: one spatial index each
                 _sparse_neighbours(out[bb], pos[bb], vel[bb], c[bb], s[bb], active[bb], u_desired[bb], sep_h[bb],
@@ -156,8 +162,9 @@ def build_observations(
     else:
         out[..., OWN_DIM:] = 0.0
     np.minimum(out, clip, out=out)
-    np.maximum(out, -clip, out=out)
-    return out.astype(np.float32)
+    res = np.empty((b, n, dim), np.float32)
+    np.maximum(out, -clip, out=res, casting="same_kind")
+    return res
 
 
 def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, inv_radius) -> np.ndarray:
@@ -178,7 +185,7 @@ def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, inv_radius) -> np.ndarray:
 
 
 def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, v_scale, radius, k,
-                      geometry=None, pair_sh=None, pair_sv=None) -> None:
+                      geometry=None, pair_sh=None, pair_sv=None, scratch=None) -> None:
     """K nearest neighbours from (B, N, N) matrices, written into ``out[..., OWN_DIM:]``.
 
     Args: out (B, N, D); pxy (B, N) complex positions; pz (B, N); vxy (B, N) complex
@@ -196,29 +203,51 @@ def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, 
         sn = normalised_separation(dh, rz, pair_sh, pair_sv)
     else:
         rxy, rz, dh, sn = geometry
+    w = scratch if scratch is not None else Scratch()
+    shape = (b, n, n)
     vs = v_scale[:, None, None]
-    rzs = rz * vs
-    d2 = dh * dh + rzs * rzs
-    ok = d2 <= (radius * radius)[:, None, None]
+    rzs = np.multiply(rz, vs, out=w.get("o_rzs", shape))
+    d2 = np.multiply(dh, dh, out=w.get("o_d2", shape))
+    t = np.multiply(rzs, rzs, out=w.get("o_t", shape))
+    d2 += t
+    ok = np.less_equal(d2, (radius * radius)[:, None, None], out=w.get("o_ok", shape, bool))
     if not active.all():
-        ok &= active[:, None, :] & active[:, :, None]
+        ok &= active[:, None, :]
+        ok &= active[:, :, None]
     ok &= _not_self(n)
     kk = min(k, n - 1)
-    order = np.argsort(np.where(ok, d2, np.inf), axis=2)
+    key = w.get("o_key", shape)
+    key.fill(np.inf)
+    np.copyto(key, d2, where=ok)
+    order = np.argsort(key, axis=2)
     if kk < n:
         order = order[:, :, :kk]  # nearest first
-    flat = order + _row_base(b, n)  # index into the flattened (B * N * N) matrices
-    jflat = order + _copy_base(b, n)  # index into the flattened (B * N) per-aircraft arrays
+    gshape = (b, n, kk)
+    flat = np.add(order, _row_base(b, n), out=w.get("o_flat", gshape, np.int64))  # into flattened (B*N*N)
+    jflat = np.add(order, _copy_base(b, n), out=w.get("o_jflat", gshape, np.int64))  # into flattened (B*N)
     inv_r = (1.0 / radius)[:, None, None]
     f = out[..., OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM].reshape(b, n, kk, NEIGHBOUR_DIM)
     rot_k = rot[..., None]
-    f[..., 0:2].view(np.complex128)[..., 0] = rxy.ravel()[flat] * (rot_k * inv_r)
-    f[..., 2] = rzs.ravel()[flat] * inv_r
+    gc = w.get("o_gc", gshape, np.complex128)
+    gr = w.get("o_gr", gshape)
+    np.take(rxy.ravel(), flat, out=gc)
+    gc *= rot_k * inv_r
+    f[..., 0:2].view(np.complex128)[..., 0] = gc
+    np.take(rzs.ravel(), flat, out=gr)
+    gr *= inv_r
+    f[..., 2] = gr
     iu = inv_ud[..., None]
-    f[..., 3:5].view(np.complex128)[..., 0] = (vxy.ravel()[jflat] - vxy[..., None]) * (rot_k * iu)
-    f[..., 5] = (vz.ravel()[jflat] - vz[..., None]) * iu
-    f[..., 6] = sn.ravel()[flat]
-    present = ok.ravel()[flat]
+    np.take(vxy.ravel(), jflat, out=gc)
+    gc -= vxy[..., None]
+    gc *= rot_k * iu
+    f[..., 3:5].view(np.complex128)[..., 0] = gc
+    np.take(vz.ravel(), jflat, out=gr)
+    gr -= vz[..., None]
+    gr *= iu
+    f[..., 5] = gr
+    np.take(sn.ravel(), flat, out=gr)
+    f[..., 6] = gr
+    present = np.take(ok.ravel(), flat, out=w.get("o_present", gshape, bool))
     f[..., 7] = present
     if not present.all():
         f *= present[..., None]

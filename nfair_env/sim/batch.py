@@ -42,6 +42,7 @@ from ..observations import build_observations, observation_size
 from ..rewards import TERM_INDEX, RewardAccumulator
 from ..scenarios import Scenario, make_scenario
 from .kernels import DENSE_MAX_N, dense_relative, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
+from .scratch import Scratch
 from .state import ScenarioBatch, Traffic
 
 AUTORESET_MODES = ("next_step", "same_step", "disabled")
@@ -170,7 +171,7 @@ class Simulator:
         self._hist: list[dict[str, list]] = [{k: [] for k in _HISTORY_KEYS} for _ in range(b)]
         # per-copy constants derived from the scenarios (filled by _install)
         self._inv_step = np.ones((b, n))
-        self._level_tol = np.zeros(b)
+        self._level_tol = np.zeros((b, 1))
         self._static_own = np.zeros((b, n, 5))
         self._v_scale = np.ones(b)
         self._goal_scale = np.ones(b)
@@ -189,7 +190,22 @@ class Simulator:
             self._pair_sv = np.ones((b, n, n))
             self._pair_contact = np.zeros((b, n, n))
             self._not_self = ~np.eye(n, dtype=bool)
-        self._rel: np.ndarray | None = None
+        self._rel: tuple | None = None
+        self._scratch = Scratch()
+        # complex views of the (never reallocated) position and goal arrays
+        self._pxy = self.traffic.pos[..., :2].view(np.complex128)[..., 0]
+        self._pz = self.traffic.pos[..., 2]
+        self._gxy = self.traffic.goal[..., :2].view(np.complex128)[..., 0]
+        self._gz = self.traffic.goal[..., 2]
+        self._arr_r = np.zeros((b, 1))
+        self._head_tol = np.zeros((b, 1))
+        self._ws_cxy = np.zeros((b, 1), np.complex128)
+        self._ws_cz = np.zeros((b, 1))
+        self._ws_r = np.ones((b, 1))
+        self._ws_zlo = np.full((b, 1), -np.inf)
+        self._ws_zhi = np.full((b, 1), np.inf)
+        self._ws_all_sphere = True
+        self._ws_all_cylinder = False
 
     # ------------------------------------------------------------------ properties
     @property
@@ -276,13 +292,24 @@ class Simulator:
         # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
         self._effort_w[b] = 1.0 / (3.0 * np.stack(
             [lim.u_max - lim.u_min, np.maximum(lim.climb_limit, -lim.descent_limit), lim.omega_max], axis=-1))
-        self._level_tol[b] = 1e-9 * float(np.max(ud))
+        self._level_tol[b] = 1e-9 * float(np.max(ud))  # |w| below this is level flight
         self._static_own[b] = np.stack(
             [lim.u_min / ud, lim.u_max / ud, np.tan(lim.climb_limit), np.tan(lim.descent_limit),
              lim.omega_max * sensing / ud], axis=-1)
         self._v_scale[b] = float(np.max(sc.sep_h) / np.max(sc.sep_v))
         self._goal_scale[b] = float(sc.workspace.horizontal_radius)
         self._ws_r2[b] = float(sc.workspace.radius) ** 2
+        ws = sc.workspace
+        self._arr_r[b] = sc.arrival_radius
+        self._head_tol[b] = sc.arrival_heading_tol
+        self._ws_cxy[b] = complex(ws.center[0], ws.center[1])
+        self._ws_cz[b] = ws.center[2]
+        self._ws_r[b] = ws.radius
+        self._ws_zlo[b] = ws.z_min if ws.shape == "cylinder" else -np.inf
+        self._ws_zhi[b] = ws.z_max if ws.shape == "cylinder" else np.inf
+        sph = self.scenarios.ws_sphere
+        self._ws_all_sphere = bool(sph.all())
+        self._ws_all_cylinder = bool(not sph.any())
         if self.dense:
             self._pair_sh[b] = pair_zone(sc.sep_h[:, None], sc.sep_h[None, :])
             self._pair_sv[b] = pair_zone(sc.sep_v[:, None], sc.sep_v[None, :])
@@ -326,6 +353,7 @@ class Simulator:
             sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
             self.config.n_neighbours, float(self.config.obs_clip), geometry=rel,
             pair_sh=self._pair_sh if self.dense else None, pair_sv=self._pair_sv if self.dense else None,
+            scratch=self._scratch,
         )
 
     # ------------------------------------------------------------------ step
@@ -380,9 +408,10 @@ class Simulator:
         """Dynamics, proximity, rewards, terminations and metrics of one env step.
 
         Written for few, large numpy calls: the controls are held over the substeps, so
-        everything that depends on them alone (chord length, climb, effort, limit checks)
-        is computed once per step, and the per-substep sums (distance closed, substeps
-        flown) are turned into reward terms and metrics once at the end.
+        everything that depends on them alone (chord length, climb, effort, limit checks,
+        the motion integrals' rates) is computed once per step, and the per-substep sums
+        (distance closed, substeps flown) become reward terms and metrics once at the end.
+        Horizontal positions are handled as complex numbers ``x + iy`` (views of tr.pos).
         """
         tr, sb, mt = self.traffic, self.scenarios, self.metrics
         fly = tr.active.copy() if stepping is None else tr.active & stepping[:, None]
@@ -390,67 +419,65 @@ class Simulator:
         all_active = bool(fly.all())
         b_, n = fly.shape
         dt = sb.dt
-        substeps = self.config.substeps
         # ---- action map (nfair_env.dynamics.actions_to_controls, on the packed (B, N, 3) array)
         a = np.minimum(np.maximum(actions, -1.0), 1.0)
         phys = self._act_base + a * np.where(a >= 0.0, self._act_hi, self._act_lo)  # [u, alpha, omega]
         if not all_active:
             phys *= fly[..., None]
         u, alpha, om = phys[..., 0], phys[..., 1], phys[..., 2]
-        au = np.abs(u)
-        w = np.tan(alpha) * au
+        w = np.tan(alpha)
+        w *= np.abs(u)
         tr.u, tr.w, tr.omega = u, w, om
         # ---- what the held controls fix for the whole step
         dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
         effort = np.einsum("bnk,bnk->bn", dev, self._effort_w)
-        aw = np.abs(w)
-        level_dt = (aw <= self._level_tol[:, None]) * dt
-        dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrals
         viol = np.logical_or.reduce((phys < self._lim_lo) | (phys > self._lim_hi), axis=2)
-        if not all_active:
-            viol &= fly
-        viol = np.add.reduce(viol, axis=1)
-        speed3 = np.hypot(u, w) * dt
+        aw = np.abs(w)
+        dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrands
+        rates = np.empty((b_, n, 6))  # per substep flown: path, time, level time, effort (3)
+        speed3 = np.hypot(u, w, out=rates[..., 0])
+        speed3 *= dt
+        rates[..., 1] = dt
+        np.multiply(aw <= self._level_tol, dt, out=rates[..., 2])
+        np.multiply(dev, dt, out=rates[..., 3:6])
         half = om * (0.5 * dt)
-        nz = half != 0.0
-        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=nz)
-        chord = u * dt * sinc
+        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+        chord = u * dt
+        chord *= sinc
         dz = w * dt
         # ---- substeps
         terms = self.rewards.terms
         terms.fill(0.0)
         outcome = np.zeros((b_, n), dtype=np.int8)
         closed_sum = np.zeros((b_, n))
-        n_fly = np.zeros((b_, n)) if not all_active else None
+        n_fly = None if all_active else np.zeros((b_, n))
         n_alive = np.zeros(b_, np.int64)
-        arr_r = sb.arrival_radius[:, None]
-        any_ended = False
-        collided_any = False
         k_done = 0
-        pos = tr.pos
-        pxy = pos[..., :2].view(np.complex128)[..., 0]  # (B, N) x + iy, a view of tr.pos
-        for _ in range(substeps):
+        pxy, pz, gxy, gz = self._pxy, self._pz, self._gxy, self._gz
+        for _ in range(self.config.substeps):
             # model (1), exact: the chord of the arc along the mid-step heading (dynamics.step_dynamics)
             mid = tr.heading + half
             if all_active:
                 pxy += chord * (np.cos(mid) + 1j * np.sin(mid))
-                pos[..., 2] += dz
-                tr.heading = (mid + half + np.pi) % (2.0 * np.pi) - np.pi
+                pz += dz
+                mid += half
+                mid += np.pi
+                tr.heading = np.subtract(np.mod(mid, 2.0 * np.pi, out=mid), np.pi, out=mid)
                 n_alive += 1
                 k_done += 1
+                tr.time += dt
             else:
                 alive = np.logical_or.reduce(fly, axis=1)
                 if not alive.any():
                     break
                 ffly = fly.astype(np.float64)
                 pxy += (chord * ffly) * (np.cos(mid) + 1j * np.sin(mid))
-                pos[..., 2] += dz * ffly
+                pz += dz * ffly
                 tr.heading = np.where(fly, (mid + half + np.pi) % (2.0 * np.pi) - np.pi, tr.heading)
                 n_alive += alive
                 n_fly += ffly
-            tr.time += dt * alive if not all_active else dt
-            g = tr.goal - tr.pos
-            d_now = _norm3(g)
+                tr.time += dt * alive
+            d_now = np.hypot(np.abs(gxy - pxy), gz - pz)
             closed_sum += self._dist - d_now  # 0 for aircraft that did not move
             self._dist = d_now
             if self.dense:
@@ -460,16 +487,15 @@ class Simulator:
             if los_any is not None:
                 terms[..., _LOS] += los_any
             # ---- terminations
-            near = d_now <= arr_r
+            near = d_now <= self._arr_r
             if near.any():
                 herr = np.abs((tr.heading - tr.goal_heading + np.pi) % (2.0 * np.pi) - np.pi)
-                arrived = near & (herr <= sb.arrival_heading_tol[:, None]) & fly
+                arrived = near & (herr <= self._head_tol) & fly
             else:
                 arrived = None
-            out = ~self._inside(tr.pos)
+            out = self._outside()
             left = (out & fly) if out.any() else None
             if collided is not None:
-                collided_any = True
                 mt.collisions += n_coll
                 if arrived is not None:
                     arrived &= ~collided
@@ -497,7 +523,6 @@ class Simulator:
                     terms[..., _LEFT] += left
                     mt.left |= left
                 if ended.any():
-                    any_ended = True
                     if all_active:  # from now on, count the substeps flown per slot
                         n_fly = np.full((b_, n), float(k_done))
                         all_active = False
@@ -506,27 +531,36 @@ class Simulator:
             if self._record:
                 for b in np.flatnonzero(np.logical_or.reduce(was_active, axis=1)).tolist():
                     self._record_row(b)
-        del collided_any, any_ended
         # ---- the step's sums -> reward terms and metrics
         if n_fly is None:
-            n_fly = float(k_done) * was_active if stepping is not None else float(k_done)
-        terms[..., _PROGRESS] += closed_sum * self._inv_step
-        terms[..., _DETOUR] += (speed3 * n_fly - closed_sum) * self._inv_step
-        terms[..., _TIME] += n_fly
-        terms[..., _EFFORT] += effort * n_fly
-        fdt = n_fly * dt
-        mt.path_length += speed3 * n_fly
-        mt.time_flown += fdt
-        mt.level_time += level_dt * n_fly
-        mt.effort += dev * (fdt[..., None] if isinstance(fdt, np.ndarray) else fdt)
-        mt.limit_violations += viol * n_alive
+            n_fly = float(k_done) if stepping is None else float(k_done) * was_active
+        inv_step = self._inv_step
+        np.multiply(closed_sum, inv_step, out=terms[..., _PROGRESS])
+        detour = speed3 * n_fly
+        detour -= closed_sum
+        np.multiply(detour, inv_step, out=terms[..., _DETOUR])
+        terms[..., _TIME] = n_fly
+        np.multiply(effort, n_fly, out=terms[..., _EFFORT])
+        mt.motion += rates * (n_fly[..., None] if isinstance(n_fly, np.ndarray) else n_fly)
+        if all_active and stepping is None:
+            if viol.any():
+                mt.limit_violations += np.add.reduce(viol, axis=1) * n_alive
+        else:
+            mt.limit_violations += np.add.reduce(viol & was_active, axis=1) * n_alive
         mt.steps += n_alive
         mt.time[:] = tr.time
-        stepped = np.ones(b_, bool) if stepping is None else stepping
-        tr.steps += stepped
-        tr.age += stepped[:, None]
+        if stepping is None:
+            tr.steps += 1
+            tr.age += 1
+        else:
+            tr.steps += stepping
+            tr.age += stepping[:, None]
         terminated = was_active & ~fly
-        over = stepped & (tr.steps >= sb.max_steps) & np.logical_or.reduce(fly, axis=1)
+        over = tr.steps >= sb.max_steps
+        if over.any():
+            over &= np.logical_or.reduce(fly, axis=1)
+            if stepping is not None:
+                over &= stepping
         if over.any():
             truncated = fly & over[:, None]
             outcome[truncated] = TRUNCATED
@@ -545,18 +579,22 @@ class Simulator:
         pos = self.traffic.pos
         pxy = pos[..., :2].view(np.complex128)[..., 0]
         pz = pos[..., 2]
-        rxy = pxy[:, None, :] - pxy[:, :, None]  # [b, i, j] = q_j - q_i
-        rz = pz[:, None, :] - pz[:, :, None]
-        dh = np.abs(rxy)
-        s = normalised_separation(dh, rz, self._pair_sh, self._pair_sv)
-        b = s.shape[0]
+        w = self._scratch
+        shape = self._pair_sh.shape
+        rxy = np.subtract(pxy[:, None, :], pxy[:, :, None], out=w.get("rxy", shape, np.complex128))  # q_j - q_i
+        rz = np.subtract(pz[:, None, :], pz[:, :, None], out=w.get("rz", shape))
+        dh = np.abs(rxy, out=w.get("dh", shape))
+        s = normalised_separation(dh, rz, self._pair_sh, self._pair_sv, out=w.get("s", shape), work=w.get("sm", shape))
+        b = shape[0]
+        sm = w.get("sm", shape)
         if all_active:
             ok = None
-            sm = s + self._diag_inf
+            np.add(s, self._diag_inf, out=sm)
         else:
-            ok = fly[:, :, None] & fly[:, None, :]
+            ok = np.logical_and(fly[:, :, None], fly[:, None, :], out=w.get("ok", shape, bool))
             ok &= self._not_self
-            sm = np.where(ok, s, np.inf)
+            sm.fill(np.inf)
+            np.copyto(sm, s, where=ok)
         self._rel = (rxy, rz, dh, s)
         smin = np.minimum.reduce(sm.reshape(b, -1), axis=1)
         if (smin < 1.0).any():
@@ -603,16 +641,17 @@ class Simulator:
             return in_los_any, collided, n_coll
         return in_los_any, None, None
 
-    def _inside(self, pos: np.ndarray) -> np.ndarray:
-        """(B, N) bool: positions inside each copy's workspace (sphere or cylinder)."""
-        sb = self.scenarios
-        d = pos - sb.ws_center[:, None, :]
-        r2 = d[..., 0] ** 2 + d[..., 1] ** 2
-        if sb.ws_sphere.all():
-            return r2 + d[..., 2] ** 2 <= self._ws_r2[:, None]
-        r2 = np.where(sb.ws_sphere[:, None], r2 + d[..., 2] ** 2, r2)
-        z = pos[..., 2]
-        return (r2 <= self._ws_r2[:, None]) & (z >= sb.ws_z_min[:, None]) & (z <= sb.ws_z_max[:, None])
+    def _outside(self) -> np.ndarray:
+        """(B, N) bool: aircraft outside their copy's workspace (sphere or cylinder; boundary is inside)."""
+        dh = np.abs(self._pxy - self._ws_cxy)
+        if self._ws_all_sphere:
+            return np.hypot(dh, self._pz - self._ws_cz) > self._ws_r
+        if self._ws_all_cylinder:
+            pz = self._pz
+            return (dh > self._ws_r) | (pz < self._ws_zlo) | (pz > self._ws_zhi)
+        sph = np.hypot(dh, self._pz - self._ws_cz) > self._ws_r
+        cyl = (dh > self._ws_r) | (self._pz < self._ws_zlo) | (self._pz > self._ws_zhi)
+        return np.where(self.scenarios.ws_sphere[:, None], sph, cyl)
 
     # ------------------------------------------------------------------ history
     def _record_row(self, b: int) -> None:

@@ -22,18 +22,25 @@ def horizontal_distance(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     return np.hypot(dx, dy)
 
 
-def normalised_separation(dh: np.ndarray, dz: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray) -> np.ndarray:
+def normalised_separation(dh: np.ndarray, dz: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray,
+                          out: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
     """(...,) ``s = max(d_h / S_h, |dz| / S_v)`` (dimensionless; < 1 is a loss of separation).
 
     Args:
         dh: (...,) horizontal distances, >= 0. dz: (...,) vertical offsets (length units).
         sep_h, sep_v: the pair's zone (already the larger of the two aircraft's), > 0,
             broadcastable to ``dh``.
+        out, work: optional arrays of the result's shape for the result and a temporary.
 
     ``s < 1`` exactly when ``d_h < S_h`` and ``|dz| < S_v``: for positive finite values IEEE
     division preserves the strict order against 1, so this is BlueSky's LoS test.
     """
-    return np.maximum(dh / sep_h, np.abs(dz) / sep_v)
+    if out is None:
+        return np.maximum(dh / sep_h, np.abs(dz) / sep_v)
+    np.divide(dh, sep_h, out=out)
+    t = np.abs(dz, out=work)
+    np.divide(t, sep_v, out=t)
+    return np.maximum(out, t, out=out)
 
 
 def in_los(norm_sep: np.ndarray) -> np.ndarray:
