@@ -54,20 +54,11 @@ class DirectPolicy:
             traffic: the current :class:`TrafficState`.
             scenario: its :class:`Scenario` (limits, dt, radii).
         """
-        lim = scenario.limits
-        dt = scenario.dt
         r_al = self.align_radius
         if r_al is None:
             r_al = max(scenario.target_radius, 2.0 * scenario.arrival_radius)
-        e = traffic.goal - traffic.pos
-        dh = np.hypot(e[:, 0], e[:, 1])
-        bearing = np.arctan2(e[:, 1], e[:, 0])
-        gh = traffic.goal_heading
-        ref = gh + np.minimum(1.0, dh / r_al) * wrap_angle(bearing - gh)
-        omega = wrap_angle(ref - traffic.heading) / dt
-        u = lim.u_desired.copy()
-        w = e[:, 2] / dt
-        u, w, omega = clip_controls(u, w, omega, lim)
+        u, w, omega = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al,
+                                      scenario.limits, scenario.dt)
         out = np.stack([u, w, omega], axis=-1)
         out[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return out
@@ -81,4 +72,31 @@ class DirectPolicy:
         return actions_dict(env, actions)
 
 
-__all__ = ["DirectPolicy"]
+def direct_guidance(pos, heading, goal, goal_heading, align_radius, limits, step_time):
+    """The direct-to-goal guidance law of :class:`DirectPolicy`, elementwise over any leading shape.
+
+    Args:
+        pos: (..., 3) positions; goal: (..., 3) destinations (length units).
+        heading, goal_heading: (...,) current and desired final headings, rad.
+        align_radius: scalar or (...,) horizontal distance over which the reference heading
+            turns into the goal heading (length units).
+        limits: :class:`~nfair_env.scenarios.base.AircraftLimits` or any object whose
+            ``u_desired``, ``u_min``, ``u_max``, ``omega_max``, ``tan_climb`` and
+            ``tan_descent`` broadcast to (...,) (e.g. a ``BatchLimits`` for (B, N)).
+        step_time: the time the controls are held (time units; the dead-beat horizon).
+
+    Returns:
+        (u, w, omega), each (...,), clipped to the limits (length/time, length/time, rad/time).
+    """
+    e = np.asarray(goal, dtype=np.float64) - np.asarray(pos, dtype=np.float64)
+    dh = np.hypot(e[..., 0], e[..., 1])
+    bearing = np.arctan2(e[..., 1], e[..., 0])
+    gh = goal_heading
+    ref = gh + np.minimum(1.0, dh / align_radius) * wrap_angle(bearing - gh)
+    omega = wrap_angle(ref - heading) / step_time
+    u = np.array(np.broadcast_to(limits.u_desired, dh.shape), dtype=np.float64)
+    w = e[..., 2] / step_time
+    return clip_controls(u, w, omega, limits)
+
+
+__all__ = ["DirectPolicy", "direct_guidance"]

@@ -32,7 +32,7 @@ TABLE_METRICS: list[tuple[str, str]] = [
 
 
 def make_policy(spec: str):
-    """A policy from a name ("nf", "nf-forward", "direct") or a saved-model path."""
+    """A policy from a name ("nf", "nf-forward", "direct", "mvp", "mvp-3d") or a saved-model path."""
     if spec == "nf":
         from baselines.nf_controller import NFPolicy
 
@@ -45,6 +45,10 @@ def make_policy(spec: str):
         from baselines.direct import DirectPolicy
 
         return DirectPolicy()
+    if spec in ("mvp", "mvp-3d"):
+        from baselines.mvp import MVPOptions, MVPPolicy
+
+        return MVPPolicy(MVPOptions(method="horizontal" if spec == "mvp" else "3d"))
     p = Path(spec)
     if p.suffix == ".zip" or p.is_dir():
         if not (p.exists() or p.with_suffix(".zip").exists()):
@@ -52,7 +56,7 @@ def make_policy(spec: str):
         from .models import load_policy
 
         return load_policy(p)
-    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'direct' or a path to a saved model .zip, got {spec!r}")
+    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'direct', 'mvp', 'mvp-3d' or a path to a saved model .zip, got {spec!r}")
 
 
 #: Env settings that are part of a learned policy's interface (decision rate, observation).
