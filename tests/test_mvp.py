@@ -1,0 +1,343 @@
+"""MVP: BlueSky 1.1.1 reference cases, analytic geometry, and the batched MVPPolicy."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import nfair_env
+from baselines.direct import direct_guidance
+from baselines.mvp import HEAD_ON_DCPA_M, MVPOptions, MVPPolicy, mvp_pair_dv, resolve
+from nfair_env.conflicts import detect
+from nfair_env.dynamics import limit_violations, step_dynamics, wrap_angle
+from nfair_env.scenarios import make_scenario
+from nfair_env.sim.state import ScenarioBatch, Traffic
+
+DATA = json.loads((Path(__file__).parent / "data" / "bluesky_mvp_cases.json").read_text())
+CASES = DATA["cases"]
+R, H, T = 9260.0, 304.8, 300.0
+
+
+def _case_id(c):
+    return f"{c['name']}-{c['setting']}"
+
+
+def _run_case(c):
+    i = c["inputs"]
+    method = "horizontal" if c["setting"] == "default" else "3d"
+    s = i["settings"]
+    return resolve(i["pos_m"], i["vel_mps"], np.array(i["rpz_m"]), np.array(i["hpz_m"]), i["tlook_s"][0],
+                   method=method, margin_h=s["resofach"], margin_v=s["resofacv"])
+
+
+# ------------------------------------------------------------------------------ reference data
+@pytest.mark.parametrize("case", CASES, ids=_case_id)
+def test_bluesky_cases(case):
+    """Pairs identical; dv and commanded velocity within 1e-3 of the case's largest |dv|."""
+    o = case["outputs"]
+    r = _run_case(case)
+    assert r.conflict_pairs.tolist() == o["conflict_pairs_unique"]
+    tol = 1e-3 * o["max_abs_dv_mps"]
+    np.testing.assert_allclose(r.dv, np.array(o["dv_mps"]), rtol=0, atol=tol)
+    np.testing.assert_allclose(r.vel, np.array(o["new_vel_mps"]), rtol=0, atol=tol)
+    np.testing.assert_array_equal(r.in_conflict, np.array(o["in_conf"]))
+    # commanded track and speed, as BlueSky reports them (track clockwise from north)
+    conf = r.in_conflict
+    gs = np.hypot(r.vel[:, 0], r.vel[:, 1])
+    np.testing.assert_allclose(gs[conf], np.array(o["new_gs_mps"])[conf], rtol=0, atol=tol)
+    np.testing.assert_allclose(r.vel[:, 2], np.array(o["new_vs_mps"]), rtol=0, atol=tol)
+
+
+@pytest.mark.parametrize("case", [c for c in CASES if c["setting"] == "default"], ids=_case_id)
+def test_bluesky_pair_vectors(case):
+    """Each pair's MVP vector and vertical solve time, seen from i < j, as BlueSky's MVP.MVP."""
+    r = _run_case(case)
+    ref = {(p["i"], p["j"]): p for p in case["outputs"]["pairs"] if p["i"] < p["j"]}
+    tol = 1e-3 * case["outputs"]["max_abs_dv_mps"]
+    for k, (i, j) in enumerate(r.conflict_pairs.tolist()):  # bounded: M <= 7 pairs
+        np.testing.assert_allclose(r.pair_dv[k], ref[(i, j)]["dv_pair_mps"], rtol=0, atol=tol)
+        assert r.pair_t_solve_v[k] == pytest.approx(ref[(i, j)]["tsolv_s"], rel=1e-3)
+
+
+def test_reference_cases_cover_the_special_cases():
+    names = {c["name"] for c in CASES}
+    assert {"a_head_on", "d_vertical_closure", "f_random_30_zones"} <= names
+    f = next(c for c in CASES if c["name"] == "f_random_30_zones")
+    assert len(set(f["inputs"]["rpz_m"])) == 2  # per-aircraft zones
+    assert f["outputs"]["los_pairs_unique"]  # a pair already in LoS
+
+
+# ------------------------------------------------------------------------------ analytic
+def test_head_on_exception():
+    """Exact head-on, same level: dv perpendicular to the line of sight, BlueSky's magnitude."""
+    L, V, z = 40_000.0, 230.0, 9000.0
+    pos = np.array([[-L, 0.0, z], [L, 0.0, z]])
+    vel = np.array([[V, 0.0, 0.0], [-V, 0.0, 0.0]])
+    r = resolve(pos, vel, R, H, T)
+    assert r.conflict_pairs.tolist() == [[0, 1]]
+    tcpa = L / V
+    rm, hm = 1.05 * R, 1.05 * H
+    dist = 2 * L
+    err = math.cos(math.asin(rm / dist) - math.asin(HEAD_ON_DCPA_M / dist))
+    mag = (rm / err - HEAD_ON_DCPA_M) / tcpa
+    # ownship 0 sees d = (+2L, 0): CPA vector 10 m * (0, -1); it subtracts the pair vector
+    np.testing.assert_allclose(r.dv[0, :2], [0.0, mag], rtol=1e-12)
+    np.testing.assert_allclose(r.dv[1, :2], [0.0, -mag], rtol=1e-12)
+    # level pair: both get the same vertical dv, -(H' / tLOS) / 2 (BlueSky's quirk)
+    tlos = (dist - R) / (2 * V)
+    np.testing.assert_allclose(r.dv[:, 2], [-0.5 * hm / tlos] * 2, rtol=1e-12)
+    # horizontal method keeps the vertical speed; 3d applies it
+    np.testing.assert_array_equal(r.vel[:, 2], [0.0, 0.0])
+    r3 = resolve(pos, vel, R, H, T, method="3d")
+    np.testing.assert_allclose(r3.vel[:, 2], r.dv[:, 2], rtol=1e-12)
+
+
+def test_crossing_is_resolved_in_one_step():
+    """90 deg crossing with the CPA inside the zone: v + dv has its CPA outside the zone."""
+    V = 230.0
+    pos = np.array([[-60_000.0, 0.0, 9000.0], [2000.0, -60_000.0, 9000.0]])
+    vel = np.array([[V, 0.0, 0.0], [0.0, V, 0.0]])
+    r = resolve(pos, vel, R, H, T)
+    assert r.conflict_pairs.tolist() == [[0, 1]]
+    np.testing.assert_allclose(r.dv[0, :2], -r.dv[1, :2], rtol=1e-12)  # horizontal: not halved, opposite
+    # the resolution vector is along the CPA vector (pushes the CPA apart)
+    det = r.detection
+    d = pos[1] - pos[0]
+    c = d[:2] + (vel[1, :2] - vel[0, :2]) * det.tcpa[0]
+    pv = r.pair_dv[0, :2]
+    assert abs(c[0] * pv[1] - c[1] * pv[0]) < 1e-9 * np.linalg.norm(c) * np.linalg.norm(r.pair_dv[0, :2])
+    after = detect(pos, r.vel, R, H, T)
+    assert after.n_conflicts == 0
+    new_dcpa = np.hypot(*(d[:2] + (r.vel[1, :2] - r.vel[0, :2]) * det.tcpa[0]))
+    assert new_dcpa > R
+
+
+def test_no_conflict_gives_zero_dv():
+    pos = np.array([[0.0, 0.0, 9000.0], [0.0, 50_000.0, 9000.0], [100_000.0, 0.0, 9000.0]])
+    vel = np.array([[230.0, 0.0, 0.0], [230.0, 0.0, 0.0], [230.0, 0.0, 0.0]])
+    for method in ("horizontal", "3d"):
+        r = resolve(pos, vel, R, H, T, method=method)
+        assert r.n_conflicts == 0
+        assert not r.in_conflict.any()
+        np.testing.assert_array_equal(r.dv, 0.0)
+        np.testing.assert_array_equal(r.vel, vel)
+        assert np.isinf(r.t_solve_v).all()
+
+
+def test_vertical_closure_sign():
+    """A climbing aircraft under a level one: the higher climb rate is reduced, shared half-half."""
+    pos = np.array([[0.0, 0.0, 9000.0], [0.0, 5000.0, 9600.0]])
+    vel = np.array([[230.0, 0.0, 10.0], [230.0, 0.0, 0.0]])
+    r = resolve(pos, vel, R, H, T, method="3d")
+    assert r.conflict_pairs.tolist() == [[0, 1]]
+    # ownship 0: v_rel,z = -10 < 0, t_V = |dz / v_rel,z| = 60 s, i_V = H' -> dv_z = +H'/60
+    hm = 1.05 * H
+    assert r.pair_t_solve_v[0] == pytest.approx(60.0)
+    assert r.pair_dv[0, 2] == pytest.approx(hm / 60.0)
+    assert r.dv[0, 2] == pytest.approx(-0.5 * hm / 60.0)  # the climber climbs less
+    assert r.dv[1, 2] == pytest.approx(+0.5 * hm / 60.0)  # the level one climbs
+    assert r.t_solve_v.tolist() == pytest.approx([60.0, 60.0])
+
+
+def test_pairs_summed_like_a_loop_over_ordered_pairs():
+    """Random 40 aircraft, per-aircraft zones: the vectorised sum equals BlueSky's loop."""
+    rng = np.random.default_rng(3)
+    n = 40
+    pos = np.column_stack([rng.uniform(-80e3, 80e3, (n, 2)), rng.uniform(8800, 9400, n)])
+    hd = rng.uniform(-np.pi, np.pi, n)
+    vel = np.column_stack([230 * np.cos(hd), 230 * np.sin(hd), rng.choice([0.0, 0.0, 8.0, -8.0], n)])
+    sh = rng.choice([5556.0, 9260.0], n)
+    r = resolve(pos, vel, sh, H, T)
+    assert r.n_conflicts >= 3
+    det = r.detection
+    dv = np.zeros((n, 3))
+    for k, (i, j) in enumerate(det.conflict_pairs.tolist()):  # bounded by M
+        for own, intr in ((i, j), (j, i)):
+            pv, _ = mvp_pair_dv((pos[intr] - pos[own])[None], (vel[intr] - vel[own])[None], det.tcpa[k:k + 1],
+                                det.t_in[k:k + 1], 1.05 * max(sh[i], sh[j]), 1.05 * H, T)
+            pv[0, 2] *= 0.5
+            dv[own] -= pv[0]
+    np.testing.assert_allclose(r.dv, dv, rtol=1e-9, atol=1e-9)
+
+
+def test_large_n_uses_pruned_detection():
+    rng = np.random.default_rng(0)
+    n = 1000
+    pos = np.column_stack([rng.uniform(-1e6, 1e6, (n, 2)), rng.uniform(8000, 12000, n)])
+    hd = rng.uniform(-np.pi, np.pi, n)
+    vel = np.column_stack([230 * np.cos(hd), 230 * np.sin(hd), np.zeros(n)])
+    r = resolve(pos, vel, R, H, T)
+    assert r.detection.n_candidates < n * (n - 1) // 20  # the k-d tree pruned
+    assert r.dv.shape == (n, 3) and np.isfinite(r.dv).all()
+    assert (np.any(r.dv != 0, axis=1) == r.in_conflict).all()
+
+
+@pytest.mark.parametrize("kw, field", [({"method": "vertical"}, "method"), ({"margin_h": 0.0}, "margin_h"),
+                                       ({"margin_v": -1.0}, "margin_v")])
+def test_resolve_rejects_bad_arguments(kw, field):
+    with pytest.raises(ValueError, match=field):
+        resolve(np.zeros((2, 3)), np.zeros((2, 3)), R, H, T, **kw)
+
+
+@pytest.mark.parametrize("kw, field", [({"method": "vertical"}, "method"), ({"margin_h": 0.5}, "margin_h"),
+                                       ({"margin_v": 4.0}, "margin_v"), ({"lookahead": 0.0}, "lookahead"),
+                                       ({"lookahead": math.inf}, "lookahead"), ({"sensing_range": -1.0}, "sensing_range")])
+def test_options_validation(kw, field):
+    with pytest.raises(ValueError, match=field):
+        MVPOptions(**kw)
+
+
+# ------------------------------------------------------------------------------ the policy
+def _traffic(scenarios: list, sb: ScenarioBatch) -> Traffic:
+    """A Traffic of B copies at their scenarios' starts (cruise speed, level)."""
+    b, n = sb.n_envs, sb.n_aircraft
+    return Traffic(pos=sb.start_pos.copy(), heading=wrap_angle(sb.start_heading.copy()), u=sb.limits.u_desired.copy(),
+                   w=np.zeros((b, n)), omega=np.zeros((b, n)), active=np.ones((b, n), bool), goal=sb.goal_pos.copy(),
+                   goal_heading=sb.goal_heading.copy(), time=np.zeros(b), steps=np.zeros(b, np.int64),
+                   age=np.zeros((b, n), np.int64))
+
+
+def _advance(tr: Traffic, c: np.ndarray, dt: float) -> None:
+    tr.u, tr.w, tr.omega = c[..., 0], c[..., 1], c[..., 2]
+    tr.pos, tr.heading = step_dynamics(tr.pos, tr.heading, tr.u, tr.w, tr.omega, dt)
+    tr.time += dt
+    tr.steps += 1
+    tr.age += 1
+
+
+def _atc_scenarios(seeds, n=5):
+    return [make_scenario("random_atc", np.random.default_rng(s), n_aircraft=n) for s in seeds]
+
+
+@pytest.mark.parametrize("method", ["horizontal", "3d"])
+def test_batched_equals_per_copy(method):
+    """B copies in one call give each copy's controls alone (pairs only within a copy), over 60 steps."""
+    scs = _atc_scenarios([1, 2, 3])
+    sb = ScenarioBatch.from_scenarios(scs)
+    tr = _traffic(scs, sb)
+    pol = MVPPolicy(MVPOptions(method=method))
+    singles = [(MVPPolicy(MVPOptions(method=method)), ScenarioBatch.from_scenarios([s])) for s in scs]
+    trs = [_traffic([s], sbi) for s, (_, sbi) in zip(scs, singles)]
+    saw_resolution = False
+    for _ in range(60):  # bounded
+        c = pol.controls(tr, sb)
+        for b, ((p1, sb1), t1) in enumerate(zip(singles, trs)):
+            c1 = p1.controls(t1, sb1)
+            np.testing.assert_allclose(c[b], c1[0], rtol=1e-9, atol=1e-9)
+            _advance(t1, c1, sb.dt)
+        saw_resolution |= pol.stats.resolution_aircraft_steps > 0
+        _advance(tr, c, sb.dt)
+    assert saw_resolution
+
+
+def test_controls_within_limits_and_direct_without_traffic():
+    scs = _atc_scenarios([5])
+    sb = ScenarioBatch.from_scenarios(scs)
+    tr = _traffic(scs, sb)
+    pol = MVPPolicy()
+    for _ in range(40):  # bounded
+        c = pol.controls(tr, sb)
+        assert not limit_violations(c[0, :, 0], c[0, :, 1], c[0, :, 2], scs[0].limits).any()
+        _advance(tr, c, sb.dt)
+    # one aircraft alone (others inactive): exactly the direct guidance
+    tr.active[:] = False
+    tr.active[0, 0] = True
+    c = pol.controls(tr, sb)
+    r_al = max(scs[0].target_radius, 2 * scs[0].arrival_radius)
+    u, w, om = direct_guidance(tr.pos[0], tr.heading[0], tr.goal[0], tr.goal_heading[0], r_al, scs[0].limits, sb.dt)
+    np.testing.assert_allclose(c[0, 0], [u[0], w[0], om[0]])
+    np.testing.assert_array_equal(c[0, 1:], 0.0)
+
+
+def test_resumes_direct_navigation_after_cpa():
+    """Head-on encounter: under resolution until past CPA, then the direct guidance again."""
+    sc = make_scenario("head_on_atc", np.random.default_rng(0))
+    sb = ScenarioBatch.from_scenarios([sc])
+    tr = _traffic([sc], sb)
+    pol = MVPPolicy()
+    phases = []
+    for _ in range(int(sc.max_steps)):  # bounded by the scenario
+        c = pol.controls(tr, sb)
+        reso = pol._mem.pairs.shape[0] > 0
+        d = tr.pos[0, 1, :2] - tr.pos[0, 0, :2]
+        vr = tr.vel[0, 1, :2] - tr.vel[0, 0, :2]
+        phases.append((reso, float(d @ vr) > 0, float(np.hypot(*d))))
+        _advance(tr, c, sb.dt)
+        if phases[-1][0] is False and len(phases) > 1 and phases[-2][0]:
+            break
+    reso = [p[0] for p in phases]
+    assert any(reso), "the head-on pair was never resolved"
+    first_off = reso.index(False, reso.index(True))
+    assert phases[first_off][1] and phases[first_off][2] >= sc.sep_h[0]  # past CPA, out of the zone
+    assert all(p[2] >= sc.sep_h[0] for p in phases)  # never in LoS
+    # from now on, the direct guidance
+    c = pol.controls(tr, sb)
+    r_al = max(sc.target_radius, 2 * sc.arrival_radius)
+    u, w, om = direct_guidance(tr.pos[0], tr.heading[0], tr.goal[0], tr.goal_heading[0], r_al, sc.limits, sb.dt)
+    np.testing.assert_allclose(c[0], np.stack([u, w, om], -1))
+
+
+def test_age_zero_clears_memory():
+    sc = make_scenario("head_on_atc", np.random.default_rng(0))
+    sb = ScenarioBatch.from_scenarios([sc])
+    tr = _traffic([sc], sb)
+    pol = MVPPolicy()
+    for _ in range(200):  # bounded
+        pol.controls(tr, sb)
+        if pol._mem.pairs.shape[0]:
+            break
+        _advance(tr, pol.controls(tr, sb), sb.dt)
+    assert pol._mem.pairs.shape[0] == 1
+    tr.age[0, 1] = 0  # slot 1 respawned
+    tr.active[0, 1] = False  # and not sensed this call
+    pol.controls(tr, sb)
+    assert pol._mem.pairs.shape[0] == 0
+
+
+def test_sensing_range_limits_what_is_resolved():
+    sc = make_scenario("head_on_atc", np.random.default_rng(0))
+    sb = ScenarioBatch.from_scenarios([sc])
+    tr = _traffic([sc], sb)
+    d0 = float(np.linalg.norm(tr.pos[0, 1] - tr.pos[0, 0]))
+    blind = MVPPolicy(MVPOptions(sensing_range=0.5 * d0, lookahead=2000.0))
+    sees = MVPPolicy(MVPOptions(sensing_range=math.inf, lookahead=2000.0))
+    blind.controls(tr, sb)
+    sees.controls(tr, sb)
+    assert blind.stats.conflict_pair_steps == 0
+    assert sees.stats.conflict_pair_steps == 1
+
+
+@pytest.mark.parametrize("spec", ["mvp", "mvp-3d"])
+def test_evaluate_encounters_and_atc5(spec):
+    from training.evaluate import evaluate_suite, make_policy
+
+    pol = make_policy(spec)
+    assert isinstance(pol, MVPPolicy) and pol.name == spec
+    for suite, n in (("encounters-atc", None), ("atc5", 3)):
+        res = evaluate_suite(spec, suite, progress=False, max_episodes=n)
+        s = res["summary"]
+        assert s["collisions"]["mean"] == 0
+        assert s["arrival_rate"]["mean"] == 1.0
+        assert s["mean_path_efficiency"]["mean"] > 0.98
+        if spec == "mvp" or suite == "encounters-atc":
+            assert s["los_count"]["mean"] == 0
+        else:
+            # mvp-3d, atc5 seed 10002: an aircraft returning to FL300 after a vertical
+            # manoeuvre ends 1000 ft below another at FL310 minus rounding (a "LoS" of 8e-11)
+            assert s["worst_intrusion"]["mean"] < 1e-9
+
+
+def test_single_env_act():
+    env = nfair_env.parallel_env(scenario="random_atc", n_aircraft=5)
+    pol = MVPPolicy()
+    env.reset(seed=7)
+    pol.reset(env)
+    for _ in range(5):  # bounded
+        acts = pol.act(env)
+        assert set(acts) == set(env.agents)
+        assert all(a.shape == (3,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1) for a in acts.values())
+        env.step(acts)
