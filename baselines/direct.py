@@ -72,7 +72,11 @@ class DirectPolicy:
         return actions_dict(env, actions)
 
 
-def direct_guidance(pos, heading, goal, goal_heading, align_radius, limits, step_time):
+#: Half-angle of the final-approach cone of ``direct_guidance(approach="line")``: tan(30 deg).
+_TAN_CONE = float(np.tan(np.radians(30.0)))
+
+
+def direct_guidance(pos, heading, goal, goal_heading, align_radius, limits, step_time, approach="direct"):
     """The direct-to-goal guidance law of :class:`DirectPolicy`, elementwise over any leading shape.
 
     Args:
@@ -84,15 +88,42 @@ def direct_guidance(pos, heading, goal, goal_heading, align_radius, limits, step
             ``u_desired``, ``u_min``, ``u_max``, ``omega_max``, ``tan_climb`` and
             ``tan_descent`` broadcast to (...,) (e.g. a ``BatchLimits`` for (B, N)).
         step_time: the time the controls are held (time units; the dead-beat horizon).
+        approach: "direct" (:class:`DirectPolicy`'s law: aim at the goal) or "line", which
+            differs only within ``3 * align_radius`` of the goal. There, with the final-approach
+            line through the goal along ``goal_heading``: an aircraft within ``align_radius / 2``
+            of the goal flies the "direct" law; one before the goal inside the 30 deg cone
+            around the line, heading within 90 deg of ``goal_heading``
+            aims at the point of the line ``align_radius`` ahead of its projection on it (the
+            goal once that point would pass it; pure pursuit of the line); any other aircraft
+            flies straight at the point of the line ``3 * align_radius`` before the goal, to
+            begin the approach again. "direct" brings an aircraft that nears its goal off that
+            line (e.g. released from a resolution manoeuvre) into the arrival zone with its
+            heading too far off, after which it circles the goal for ever; on the line the
+            two coincide.
 
     Returns:
         (u, w, omega), each (...,), clipped to the limits (length/time, length/time, rad/time).
     """
+    if approach not in ("direct", "line"):
+        raise ValueError(f"approach must be 'direct' or 'line', got {approach!r}")
     e = np.asarray(goal, dtype=np.float64) - np.asarray(pos, dtype=np.float64)
-    dh = np.hypot(e[..., 0], e[..., 1])
-    bearing = np.arctan2(e[..., 1], e[..., 0])
+    ex, ey = e[..., 0], e[..., 1]
+    dh = np.hypot(ex, ey)
     gh = goal_heading
-    ref = gh + np.minimum(1.0, dh / align_radius) * wrap_angle(bearing - gh)
+    restart = False
+    if approach == "line":
+        tx, ty = np.cos(gh), np.sin(gh)
+        along = ex * tx + ey * ty  # distance to the goal along the approach line (> 0: ahead)
+        lateral = np.abs(tx * ey - ty * ex)
+        near = dh < 3.0 * align_radius
+        on_approach = (dh < 0.5 * align_radius) | (
+            (along > 0.0) & (lateral < along * _TAN_CONE) & (np.cos(heading - gh) > 0.0))
+        restart = near & ~on_approach
+        back = np.where(near, np.where(on_approach, np.maximum(along - align_radius, 0.0), 3.0 * align_radius), 0.0)
+        ex = ex - back * tx  # aim point: on the line, ``back`` before the goal
+        ey = ey - back * ty
+    bearing = np.arctan2(ey, ex)
+    ref = np.where(restart, bearing, gh + np.minimum(1.0, dh / align_radius) * wrap_angle(bearing - gh))
     omega = wrap_angle(ref - heading) / step_time
     u = np.array(np.broadcast_to(limits.u_desired, dh.shape), dtype=np.float64)
     w = e[..., 2] / step_time

@@ -315,6 +315,10 @@ class MVPOptions:
         sensing_range: 3D distance (length units) within which an aircraft receives another's
             broadcast state, > 0 (``math.inf``: everyone, BlueSky's global ADS-B); None: the
             scenario's sensing radius (the env's ``sensing_radius`` in :meth:`MVPPolicy.act`).
+        approach: navigation outside resolutions, :func:`~baselines.direct.direct_guidance`'s
+            ``approach``: "line" (default; intercept the final-approach line near the goal, so
+            an aircraft released off track near its goal still arrives aligned) or "direct"
+            (exactly :class:`~baselines.direct.DirectPolicy`'s law).
     """
 
     method: str = "horizontal"
@@ -322,8 +326,11 @@ class MVPOptions:
     margin_v: float = 1.05
     lookahead: float | None = None
     sensing_range: float | None = None
+    approach: str = "line"
 
     def __post_init__(self) -> None:
+        if self.approach not in ("direct", "line"):
+            raise ValueError(f"approach must be 'direct' or 'line', got {self.approach!r}")
         if self.method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {self.method!r}")
         for name in ("margin_h", "margin_v"):
@@ -463,7 +470,8 @@ class MVPPolicy:
         heading = traffic.heading.reshape(bn)
         sep_h = scenarios.sep_h.reshape(bn)
         sep_v = scenarios.sep_v.reshape(bn)
-        look_b = np.full(b, float(opt.lookahead)) if opt.lookahead is not None else np.asarray(scenarios.lookahead, float)
+        look_b = (np.full(b, float(opt.lookahead)) if opt.lookahead is not None
+                  else np.asarray(scenarios.lookahead, float))
         sens_b = (np.full(b, float(opt.sensing_range)) if opt.sensing_range is not None
                   else np.asarray(scenarios.sensing_radius, float))
         si = scenarios.units == "si"
@@ -494,7 +502,8 @@ class MVPPolicy:
         # 4. controls
         r_al = np.maximum(scenarios.target_radius, 2.0 * scenarios.arrival_radius)[:, None]
         lim = scenarios.limits
-        u, w, om = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al, lim, T)
+        u, w, om = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al, lim, T,
+                                   approach=self.options.approach)
         u, w, om = u.reshape(bn), w.reshape(bn), om.reshape(bn)
         if reso.any():
             k = np.flatnonzero(reso)
@@ -632,7 +641,8 @@ class MVPPolicy:
 
     def _bind(self, env: "NfairParallelEnv") -> None:
         cfg = getattr(env, "config", None)
-        self._env_batch = ScenarioBatch.from_scenarios([env.scenario], sensing_radius=getattr(cfg, "sensing_radius", None))
+        self._env_batch = ScenarioBatch.from_scenarios([env.scenario],
+                                                       sensing_radius=getattr(cfg, "sensing_radius", None))
         self._env_scenario = env.scenario
         self._step_time = env.scenario.dt * int(getattr(cfg, "substeps", 1) or 1)
 

@@ -185,7 +185,8 @@ def test_resolve_rejects_bad_arguments(kw, field):
 
 @pytest.mark.parametrize("kw, field", [({"method": "vertical"}, "method"), ({"margin_h": 0.5}, "margin_h"),
                                        ({"margin_v": 4.0}, "margin_v"), ({"lookahead": 0.0}, "lookahead"),
-                                       ({"lookahead": math.inf}, "lookahead"), ({"sensing_range": -1.0}, "sensing_range")])
+                                       ({"lookahead": math.inf}, "lookahead"),
+                                       ({"sensing_range": -1.0}, "sensing_range")])
 def test_options_validation(kw, field):
     with pytest.raises(ValueError, match=field):
         MVPOptions(**kw)
@@ -248,7 +249,8 @@ def test_controls_within_limits_and_direct_without_traffic():
     tr.active[0, 0] = True
     c = pol.controls(tr, sb)
     r_al = max(scs[0].target_radius, 2 * scs[0].arrival_radius)
-    u, w, om = direct_guidance(tr.pos[0], tr.heading[0], tr.goal[0], tr.goal_heading[0], r_al, scs[0].limits, sb.dt)
+    u, w, om = direct_guidance(tr.pos[0], tr.heading[0], tr.goal[0], tr.goal_heading[0], r_al, scs[0].limits, sb.dt,
+                               approach=pol.options.approach)
     np.testing.assert_allclose(c[0, 0], [u[0], w[0], om[0]])
     np.testing.assert_array_equal(c[0, 1:], 0.0)
 
@@ -277,7 +279,8 @@ def test_resumes_direct_navigation_after_cpa():
     # from now on, the direct guidance
     c = pol.controls(tr, sb)
     r_al = max(sc.target_radius, 2 * sc.arrival_radius)
-    u, w, om = direct_guidance(tr.pos[0], tr.heading[0], tr.goal[0], tr.goal_heading[0], r_al, sc.limits, sb.dt)
+    u, w, om = direct_guidance(tr.pos[0], tr.heading[0], tr.goal[0], tr.goal_heading[0], r_al, sc.limits, sb.dt,
+                               approach=pol.options.approach)
     np.testing.assert_allclose(c[0], np.stack([u, w, om], -1))
 
 
@@ -341,3 +344,60 @@ def test_single_env_act():
         assert set(acts) == set(env.agents)
         assert all(a.shape == (3,) and a.dtype == np.float32 and np.all(np.abs(a) <= 1) for a in acts.values())
         env.step(acts)
+
+
+# ------------------------------------------------------------------------------ approach guidance
+def _fly_to_goal(start_xy, heading_deg, approach, steps=1500):
+    """One ATC aircraft flown by direct_guidance towards a goal at the origin with goal heading
+    33 deg; returns the step it arrives (2.5 NM, heading within 15 deg) or None, and the path."""
+    sc = make_scenario("random_atc", np.random.default_rng(0), n_aircraft=5)
+    lim = _lim(sc, 1)
+    gh = np.radians(33.0)
+    pos = np.array([[start_xy[0], start_xy[1], 9000.0]])
+    hd = np.array([np.radians(heading_deg)])
+    goal = np.array([[0.0, 0.0, 9000.0]])
+    r_al = max(sc.target_radius, 2 * sc.arrival_radius)
+    length = 0.0
+    for t in range(steps):  # bounded
+        u, w, om = direct_guidance(pos, hd, goal, np.array([gh]), r_al, lim, 1.0, approach=approach)
+        new, hd = step_dynamics(pos, hd, u, w, om, 1.0)
+        length += float(np.linalg.norm(new - pos))
+        pos = new
+        if np.linalg.norm(pos - goal) <= sc.arrival_radius and abs(wrap_angle(hd[0] - gh)) <= sc.arrival_heading_tol:
+            return t, length
+    return None, length
+
+
+def test_line_approach_arrives_where_direct_circles():
+    """Released 5.3 NM before the goal, 3.1 NM off the approach line (atc5-val seed 20018's case)."""
+    nm = 1852.0
+    gh = np.radians(33.0)
+    t_hat, n_hat = np.array([np.cos(gh), np.sin(gh)]), np.array([-np.sin(gh), np.cos(gh)])
+    start = -5.3 * nm * t_hat - 3.1 * nm * n_hat
+    t_direct, _ = _fly_to_goal(start, 30.0, "direct")
+    t_line, length = _fly_to_goal(start, 30.0, "line")
+    assert t_direct is None  # circles the goal
+    assert t_line is not None and length < 40 * nm
+
+
+def test_line_approach_equals_direct_on_the_line_and_far_away():
+    sc = make_scenario("random_atc", np.random.default_rng(0), n_aircraft=5)
+    gh = np.full(3, np.radians(33.0))
+    t_hat = np.array([np.cos(gh[0]), np.sin(gh[0]), 0.0])
+    pos = np.stack([-30e3 * t_hat, -60e3 * t_hat + [0.0, 20e3, 0.0], -200e3 * t_hat + [50e3, 0.0, 0.0]])
+    hd = np.array([gh[0], 0.3, -1.0])
+    r_al = max(sc.target_radius, 2 * sc.arrival_radius)
+    a = direct_guidance(pos, hd, np.zeros((3, 3)), gh, r_al, _lim(sc, 3), 1.0)
+    b = direct_guidance(pos, hd, np.zeros((3, 3)), gh, r_al, _lim(sc, 3), 1.0, approach="line")
+    for x, y in zip(a, b):
+        np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="approach"):
+        direct_guidance(pos, hd, np.zeros((3, 3)), gh, r_al, _lim(sc, 3), 1.0, approach="dubins")
+
+
+def _lim(sc, n):
+    from nfair_env.scenarios.base import AircraftLimits
+
+    return AircraftLimits.broadcast(n, **{k: getattr(sc.limits, k)[0] for k in
+                                          ("u_min", "u_max", "u_desired", "omega_max", "climb_limit",
+                                           "descent_limit", "radius")})
