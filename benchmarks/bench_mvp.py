@@ -99,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     # in 300 x 300 NM, the density of bench_conflicts.py and of PEERS.md's BlueSky detection timings
     rows = [(1, 5, 10.0), (1, 100, 10.0), (1, 1000, 10.0), (1, 1000, 111.0), (1024, 5, 10.0)]
     print(f"MVP ({args.method}), random_atc traffic after {args.warm} policy steps, median ms per call\n")
-    print("| B x N | density | resolve ms | MVPPolicy.controls ms | conflict pairs | under resolution | candidate pairs |")
+    print("| B x N | density | resolve ms | MVPPolicy.controls ms | conflict pairs | under resolution "
+          "| candidate pairs |")
     print("|---|---|---|---|---|---|---|")
     for b, n, dens in rows:
         reps = (20 if args.quick else 100) if b * n <= 100 else (5 if args.quick else 20)

@@ -31,7 +31,8 @@ METRICS = [("los_count", "LoS events", False), ("mean_path_efficiency", "path ef
 
 def paired(ours: dict[int, dict], theirs: dict[int, dict], key: str, higher: bool, tie: float) -> dict:
     """Per-seed differences ours - theirs on the common seeds where both are defined."""
-    seeds = sorted(s for s in set(ours) & set(theirs) if ours[s].get(key) is not None and theirs[s].get(key) is not None)
+    seeds = sorted(s for s in set(ours) & set(theirs)
+                   if ours[s].get(key) is not None and theirs[s].get(key) is not None)
     diff = np.array([float(ours[s][key]) - float(theirs[s][key]) for s in seeds])
     n = diff.size
     from scipy import stats
@@ -42,7 +43,8 @@ def paired(ours: dict[int, dict], theirs: dict[int, dict], key: str, higher: boo
     win = int(np.count_nonzero(better > tie))
     loss = int(np.count_nonzero(better < -tie))
     return {"n": n, "mean_diff": mean, "ci95": half, "win": win, "tie": n - win - loss, "loss": loss,
-            "ours": float(np.mean([ours[s][key] for s in seeds])), "bluesky": float(np.mean([theirs[s][key] for s in seeds]))}
+            "ours": float(np.mean([ours[s][key] for s in seeds])),
+            "bluesky": float(np.mean([theirs[s][key] for s in seeds]))}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -401,3 +401,21 @@ def _lim(sc, n):
     return AircraftLimits.broadcast(n, **{k: getattr(sc.limits, k)[0] for k in
                                           ("u_min", "u_max", "u_desired", "omega_max", "climb_limit",
                                            "descent_limit", "radius")})
+
+
+def test_compare_with_bluesky_script(capsys):
+    """The per-seed comparison reads the committed atc5 results and prints the paired table."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("compare_bluesky_mvp", root / "benchmarks" / "compare_bluesky_mvp.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    ours = {1: {"x": 1.0}, 2: {"x": 0.5}, 3: {"x": 0.2}, 4: {"x": None}}
+    theirs = {1: {"x": 0.5}, 2: {"x": 0.5}, 3: {"x": 0.4}, 4: {"x": 1.0}}
+    r = mod.paired(ours, theirs, "x", True, 0.0)
+    assert (r["n"], r["win"], r["tie"], r["loss"]) == (3, 1, 1, 1)
+    assert r["mean_diff"] == pytest.approx((0.5 + 0.0 - 0.2) / 3)
+    assert mod.main(["--results", str(root / "models" / "scoreboard" / "mvp" / "results.json")]) == 0
+    out = capsys.readouterr().out
+    assert "| LoS events |" in out and "| arrival |" in out
