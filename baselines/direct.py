@@ -22,32 +22,6 @@ if TYPE_CHECKING:  # pragma: no cover
     from nfair_env.env import NfairParallelEnv
 
 
-def direct_controls(pos: np.ndarray, heading: np.ndarray, goal: np.ndarray, goal_heading: np.ndarray,
-                    active: np.ndarray, limits, dt: float, align_radius: np.ndarray | float) -> np.ndarray:
-    """The direct-to-goal controls, elementwise over any aircraft shape A ((N,) or (B, N)).
-
-    Args:
-        pos, goal: A + (3,) positions and destinations. heading, goal_heading: A, rad.
-        active: A bool (inactive slots get zeros). limits: per-aircraft limits of shape A
-            (:class:`AircraftLimits` or :class:`BatchLimits`). dt: the step, time units.
-        align_radius: scalar or broadcastable to A, length.
-
-    Returns:
-        A + (3,) [u, w, omega].
-    """
-    e = goal - pos
-    dh = np.hypot(e[..., 0], e[..., 1])
-    bearing = np.arctan2(e[..., 1], e[..., 0])
-    ref = goal_heading + np.minimum(1.0, dh / align_radius) * wrap_angle(bearing - goal_heading)
-    omega = wrap_angle(ref - heading) / dt
-    u = limits.u_desired.copy()
-    w = e[..., 2] / dt
-    u, w, omega = clip_controls(u, w, omega, limits)
-    out = np.stack([u, w, omega], axis=-1)
-    out[~np.asarray(active, dtype=bool)] = 0.0
-    return out
-
-
 class DirectPolicy:
     """Direct-to-goal, no avoidance (:class:`baselines.base.Policy`).
 
@@ -59,7 +33,7 @@ class DirectPolicy:
     Horizontal speed: u_d.
 
     ``controls`` takes one env's (``TrafficState``, ``Scenario``) -> (N, 3) or a batch
-    (``Traffic``, ``ScenarioBatch``) -> (B, N, 3) (:func:`direct_controls`, one call for all copies).
+    (``Traffic``, ``ScenarioBatch``) -> (B, N, 3) (:func:`direct_guidance`, one call for all copies).
 
     Args:
         align_radius: horizontal distance (scenario length units) over which the reference
@@ -68,6 +42,8 @@ class DirectPolicy:
     """
 
     name = "direct"
+    #: ``controls`` takes a whole batch (``training.residual.is_batched``).
+    batched = True
 
     def __init__(self, align_radius: float | None = None) -> None:
         if align_radius is not None and not (np.isfinite(align_radius) and align_radius > 0):
@@ -94,8 +70,11 @@ class DirectPolicy:
                 r_al = np.maximum(scenario.target_radius, 2.0 * scenario.arrival_radius)[:, None]
         elif r_al is None:
             r_al = max(scenario.target_radius, 2.0 * scenario.arrival_radius)
-        return direct_controls(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, traffic.active,
-                               scenario.limits, scenario.dt, r_al)
+        u, w, omega = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al,
+                                      scenario.limits, scenario.dt)
+        out = np.stack([u, w, omega], axis=-1)
+        out[~np.asarray(traffic.active, dtype=bool)] = 0.0
+        return out
 
     def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents."""
@@ -106,4 +85,62 @@ class DirectPolicy:
         return actions_dict(env, actions)
 
 
-__all__ = ["DirectPolicy", "direct_controls"]
+#: Half-angle of the final-approach cone of ``direct_guidance(approach="line")``: tan(30 deg).
+_TAN_CONE = float(np.tan(np.radians(30.0)))
+
+
+def direct_guidance(pos, heading, goal, goal_heading, align_radius, limits, step_time, approach="direct"):
+    """The direct-to-goal guidance law of :class:`DirectPolicy`, elementwise over any leading shape.
+
+    Args:
+        pos: (..., 3) positions; goal: (..., 3) destinations (length units).
+        heading, goal_heading: (...,) current and desired final headings, rad.
+        align_radius: scalar or (...,) horizontal distance over which the reference heading
+            turns into the goal heading (length units).
+        limits: :class:`~nfair_env.scenarios.base.AircraftLimits` or any object whose
+            ``u_desired``, ``u_min``, ``u_max``, ``omega_max``, ``tan_climb`` and
+            ``tan_descent`` broadcast to (...,) (e.g. a ``BatchLimits`` for (B, N)).
+        step_time: the time the controls are held (time units; the dead-beat horizon).
+        approach: "direct" (:class:`DirectPolicy`'s law: aim at the goal) or "line", which
+            differs only within ``3 * align_radius`` of the goal. There, with the final-approach
+            line through the goal along ``goal_heading``: an aircraft within ``align_radius / 2``
+            of the goal flies the "direct" law; one before the goal inside the 30 deg cone
+            around the line, heading within 90 deg of ``goal_heading``
+            aims at the point of the line ``align_radius`` ahead of its projection on it (the
+            goal once that point would pass it; pure pursuit of the line); any other aircraft
+            flies straight at the point of the line ``3 * align_radius`` before the goal, to
+            begin the approach again. "direct" brings an aircraft that nears its goal off that
+            line (e.g. released from a resolution manoeuvre) into the arrival zone with its
+            heading too far off, after which it circles the goal for ever; on the line the
+            two coincide.
+
+    Returns:
+        (u, w, omega), each (...,), clipped to the limits (length/time, length/time, rad/time).
+    """
+    if approach not in ("direct", "line"):
+        raise ValueError(f"approach must be 'direct' or 'line', got {approach!r}")
+    e = np.asarray(goal, dtype=np.float64) - np.asarray(pos, dtype=np.float64)
+    ex, ey = e[..., 0], e[..., 1]
+    dh = np.hypot(ex, ey)
+    gh = goal_heading
+    restart = False
+    if approach == "line":
+        tx, ty = np.cos(gh), np.sin(gh)
+        along = ex * tx + ey * ty  # distance to the goal along the approach line (> 0: ahead)
+        lateral = np.abs(tx * ey - ty * ex)
+        near = dh < 3.0 * align_radius
+        on_approach = (dh < 0.5 * align_radius) | (
+            (along > 0.0) & (lateral < along * _TAN_CONE) & (np.cos(heading - gh) > 0.0))
+        restart = near & ~on_approach
+        back = np.where(near, np.where(on_approach, np.maximum(along - align_radius, 0.0), 3.0 * align_radius), 0.0)
+        ex = ex - back * tx  # aim point: on the line, ``back`` before the goal
+        ey = ey - back * ty
+    bearing = np.arctan2(ey, ex)
+    ref = np.where(restart, bearing, gh + np.minimum(1.0, dh / align_radius) * wrap_angle(bearing - gh))
+    omega = wrap_angle(ref - heading) / step_time
+    u = np.array(np.broadcast_to(limits.u_desired, dh.shape), dtype=np.float64)
+    w = e[..., 2] / step_time
+    return clip_controls(u, w, omega, limits)
+
+
+__all__ = ["DirectPolicy", "direct_guidance"]

@@ -147,3 +147,32 @@ def test_sparse_layout_batched_equals_single():
     out = NFPolicy().controls(tr, sb)
     for b in range(3):  # bounded
         np.testing.assert_array_equal(out[b], NFPolicy().controls(_row(tr, b), scs[b]))
+
+
+@pytest.mark.parametrize("name, kw", [("random_atc", {"n_aircraft": 5}), ("paper5", {}), ("head_on_atc", {})])
+def test_batched_nf_on_the_vector_env_equals_single_envs(name, kw):
+    """On the simulator itself: copy b of ``nfair_env.vector_env`` (seeded s_b) flown by one
+    batched NFPolicy gets the controls the single env seeded s_b gets from its own NFPolicy."""
+    import nfair_env
+    from nfair_env.dynamics import controls_to_actions
+
+    seeds = list(range(10000, 10000 + B))
+    venv = nfair_env.vector_env(name, num_envs=B, **kw)
+    venv.reset(seed=seeds)
+    batched = NFPolicy(NFOptions(law="aircraft"))
+    envs, singles = [], []
+    for s in seeds:  # bounded: B single envs
+        env = nfair_env.parallel_env(scenario=name, **kw)
+        env.reset(seed=s)
+        pol = NFPolicy(NFOptions(law="aircraft"))
+        pol.reset(env)
+        envs.append(env)
+        singles.append(pol)
+    for t in range(40):  # bounded
+        tr, sb = venv.traffic, venv.scenarios
+        out = batched.controls(tr, sb)
+        for b in range(B):  # bounded
+            np.testing.assert_array_equal(out[b], singles[b].controls(envs[b].traffic, envs[b].scenario),
+                                          err_msg=f"copy {b} step {t}")
+            envs[b].step(singles[b].act(envs[b]))
+        venv.step(controls_to_actions(out[..., 0], out[..., 1], out[..., 2], sb.limits) * tr.active[..., None])

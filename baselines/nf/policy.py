@@ -133,6 +133,9 @@ class NFPolicy:
         frames: the :class:`NFFrameBatch` in use.
     """
 
+    #: ``controls`` takes a whole batch (``training.residual.is_batched``).
+    batched = True
+
     def __init__(
         self,
         options: NFOptions | None = None,

@@ -1,0 +1,752 @@
+"""The batched simulator: B copies x N aircraft, one framework-free step.
+
+:class:`Simulator` owns the state (:class:`~nfair_env.sim.state.Traffic`), the stacked
+scenarios (:class:`~nfair_env.sim.state.ScenarioBatch`), the reward and metric accumulators,
+and one random generator per copy. One :meth:`Simulator.step` maps actions (B, N, 3) onto
+controls, integrates model (1) over the substeps, tests proximity (LoS, collisions), adds the
+reward terms, ends aircraft (arrival, collision, leaving the workspace, truncation), updates
+the episode metrics and observes. The PettingZoo env, ``nfair_env.vector_env`` and the SB3
+VecEnv are views of it; none re-implements any of this.
+
+Autoreset (``autoreset_mode``, Gymnasium's vector-env semantics, per copy; a copy's episode
+ends when its last aircraft ends):
+
+* ``"next_step"`` (Gymnasium's default): the step after a copy's episode ended resets that
+  copy instead of stepping it (its actions are ignored; its rows return the new episode's
+  first observation, reward 0, ``terminated = truncated = False``).
+* ``"same_step"``: the copy is reset within the step that ended it; its rows return the new
+  episode's first observation and the final observation is in ``StepOutput.final_obs``.
+* ``"disabled"``: finished copies stay finished (all aircraft inactive) until
+  :meth:`Simulator.reset` is called for them.
+
+Seeds: copy b has its own ``numpy`` generator. ``reset(seed=s)`` seeds copy b with
+``s + b`` (Gymnasium's convention for an int seed), ``reset(seed=[s_0, ..., s_{B-1}])`` with
+``s_b``; a copy seeded ``s`` draws exactly the scenarios of ``parallel_env(...).reset(seed=s)``.
+Later (automatic) resets continue the copy's generator, so a copy's episodes never depend
+on B or on the other copies.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from ..config import EnvConfig
+from ..dynamics import actions_to_controls, limit_violations, step_dynamics, wrap_angle
+from ..metrics import SEPARATION_CAP, EpisodeMetrics, MetricsAccumulator
+from ..observations import build_observations, observation_size
+from ..rewards import TERM_INDEX, RewardAccumulator
+from ..scenarios import Scenario, make_scenario
+from .kernels import DENSE_MAX_N, dense_relative, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
+from .scratch import Scratch
+from .state import ScenarioBatch, Traffic
+
+AUTORESET_MODES = ("next_step", "same_step", "disabled")
+
+#: ``StepOutput.outcome`` codes of the slots that ended on a step (0: still flying or not ended now).
+OUTCOME_NAMES = {1: "arrived", 2: "collision", 3: "left_workspace", 4: "truncated"}
+ARRIVED, COLLISION, LEFT_WORKSPACE, TRUNCATED = 1, 2, 3, 4
+
+_PROGRESS, _DETOUR, _TIME, _EFFORT = (TERM_INDEX[t] for t in ("progress", "detour", "time", "control_effort"))
+_LOS, _ARRIVAL, _COLLISION, _LEFT = (TERM_INDEX[t] for t in ("los", "arrival", "collision", "left_workspace"))
+_HISTORY_KEYS = ("t", "pos", "heading", "u", "w", "omega", "active")
+
+
+@dataclass
+class StepOutput:
+    """What one :meth:`Simulator.step` returns (B copies, N slots).
+
+    Attributes:
+        obs: (B, N, obs_dim) float32 observations (after any autoreset: the new episode's).
+        rewards: (B, N) float64, 0 for slots that were not flying.
+        terminated: (B, N) bool, True only on the step a slot arrives, collides or leaves.
+        truncated: (B, N) bool, True only on the step a slot is cut by the step limit.
+        outcome: (B, N) int8, :data:`OUTCOME_NAMES` code of the slots that ended now, else 0.
+        episode_over: (B,) bool, copies whose episode ended on this step.
+        reset_now: (B,) bool, copies that were reset during this step (``next_step``: at its
+            start, instead of stepping; ``same_step``: at its end).
+        final_obs: (B, N, obs_dim) float32 or None: in ``same_step`` mode, the last
+            observation of the copies that ended (rows of other copies are their current ones).
+        episode_metrics: {copy index: EpisodeMetrics} of the copies whose episode ended now.
+    """
+
+    obs: np.ndarray
+    rewards: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    outcome: np.ndarray
+    episode_over: np.ndarray
+    reset_now: np.ndarray
+    final_obs: np.ndarray | None
+    episode_metrics: dict[int, EpisodeMetrics]
+
+
+def _norm3(v: np.ndarray) -> np.ndarray:
+    """(...,) Euclidean norm of (..., 3) vectors (one formula for every distance-to-goal)."""
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    return np.sqrt(x * x + y * y + z * z)
+
+
+def _seed_list(seed: int | Sequence[int] | None, k: int) -> list[int | None]:
+    """Per-copy seeds for ``k`` copies from None, an int (s + b) or a sequence of k ints."""
+    if seed is None:
+        return [None] * k
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        return [int(seed) + b for b in range(k)]
+    seeds = list(seed)
+    if len(seeds) != k:
+        raise ValueError(f"seed must be None, an int or a sequence of {k} ints, got {len(seeds)} seeds")
+    for s in seeds:
+        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
+            raise ValueError(f"every seed must be None or an integer >= 0, got {s!r}")
+    return [None if s is None else int(s) for s in seeds]
+
+
+class Simulator:
+    """B copies of a scenario's traffic under model (1), stepped together.
+
+    Args:
+        scenario: a registered name, a JSON path or a :class:`Scenario` (every copy draws its
+            own episodes from it with its own generator).
+        num_envs: B >= 1.
+        config: :class:`EnvConfig` (substeps, max_steps, observation and reward settings).
+        scenario_options: family options (e.g. ``n_aircraft``).
+        autoreset_mode: ``"next_step"``, ``"same_step"`` or ``"disabled"`` (module docstring).
+
+    Attributes:
+        traffic: the live :class:`Traffic` (B, N, ...): read it, do not write it.
+        scenarios: the :class:`ScenarioBatch` of the current episodes.
+        metrics: the :class:`~nfair_env.metrics.MetricsAccumulator` of the current episodes.
+        rewards: the :class:`~nfair_env.rewards.RewardAccumulator` of the last step.
+        np_random: list of the B generators.
+        obs_dim: observation length.
+        last_episode_metrics: list of the B last finished :class:`EpisodeMetrics` (None before one).
+    """
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "paper5",
+        num_envs: int = 1,
+        config: EnvConfig | None = None,
+        scenario_options: dict[str, Any] | None = None,
+        autoreset_mode: str = "next_step",
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if autoreset_mode not in AUTORESET_MODES:
+            raise ValueError(f"autoreset_mode must be one of {AUTORESET_MODES}, got {autoreset_mode!r}")
+        self.config = config if config is not None else EnvConfig()
+        if not isinstance(self.config, EnvConfig):
+            raise ValueError(f"config must be an EnvConfig, got {type(self.config).__name__}")
+        self.num_envs = b = int(num_envs)
+        self.autoreset_mode = autoreset_mode
+        self.scenario_spec = scenario
+        self.scenario_options = dict(scenario_options or {})
+        template = make_scenario(scenario, seeding.np_random(0)[0], **self.scenario_options)
+        self.template = template
+        self.n_aircraft = n = template.n_aircraft
+        self.dense = n <= DENSE_MAX_N
+        self.obs_dim = observation_size(self.config.n_neighbours)
+        self.np_random: list[np.random.Generator] = [seeding.np_random(0)[0] for _ in range(b)]
+        self._seeded = np.zeros(b, bool)
+        self.scenarios = ScenarioBatch(b, n, template.dt, template.units)
+        self.traffic = Traffic(
+            pos=np.zeros((b, n, 3)), heading=np.zeros((b, n)), u=np.zeros((b, n)), w=np.zeros((b, n)),
+            omega=np.zeros((b, n)), active=np.zeros((b, n), bool), goal=np.zeros((b, n, 3)),
+            goal_heading=np.zeros((b, n)), time=np.zeros(b), steps=np.zeros(b, np.int64),
+            age=np.zeros((b, n), np.int64),
+        )
+        self.metrics = MetricsAccumulator(b, n)
+        self.rewards = RewardAccumulator(b, n, self.config.weights)
+        self.last_episode_metrics: list[EpisodeMetrics | None] = [None] * b
+        self.max_steps_override: int | None = self.config.max_steps
+        self._dist = np.zeros((b, n))
+        self._pending_reset = np.zeros(b, bool)
+        self._is_reset = False
+        self._record = bool(self.config.record_history)
+        self._hist: list[dict[str, list]] = [{k: [] for k in _HISTORY_KEYS} for _ in range(b)]
+        # per-copy constants derived from the scenarios (filled by _install)
+        self._inv_step = np.ones((b, n))
+        self._level_tol = np.zeros((b, 1))
+        self._static_own = np.zeros((b, n, 5))
+        self._v_scale = np.ones(b)
+        self._goal_scale = np.ones(b)
+        self._ws_r2 = np.ones(b)
+        self._act_base = np.zeros((b, n, 3))
+        self._act_hi = np.zeros((b, n, 3))
+        self._act_lo = np.zeros((b, n, 3))
+        self._lim_lo = np.zeros((b, n, 3))
+        self._lim_hi = np.zeros((b, n, 3))
+        self._effort_w = np.zeros((b, n, 3))
+        self._contact_in_zone = False
+        self._contact_in_zone_b = np.zeros(b, bool)
+        if self.dense:
+            self._diag_inf = np.where(np.eye(n, dtype=bool), np.inf, 0.0)
+            self._pair_sh = np.ones((b, n, n))
+            self._pair_sv = np.ones((b, n, n))
+            self._pair_contact = np.zeros((b, n, n))
+            self._not_self = ~np.eye(n, dtype=bool)
+        self._rel: tuple | None = None
+        self._scratch = Scratch()
+        # complex views of the (never reallocated) position and goal arrays
+        self._pxy = self.traffic.pos[..., :2].view(np.complex128)[..., 0]
+        self._pz = self.traffic.pos[..., 2]
+        self._gxy = self.traffic.goal[..., :2].view(np.complex128)[..., 0]
+        self._gz = self.traffic.goal[..., 2]
+        self._arr_r = np.zeros((b, 1))
+        self._head_tol = np.zeros((b, 1))
+        self._ws_cxy = np.zeros((b, 1), np.complex128)
+        self._ws_cz = np.zeros((b, 1))
+        self._ws_r = np.ones((b, 1))
+        self._ws_zlo = np.full((b, 1), -np.inf)
+        self._ws_zhi = np.full((b, 1), np.inf)
+        self._ws_all_sphere = True
+        self._ws_all_cylinder = False
+
+    # ------------------------------------------------------------------ properties
+    @property
+    def is_reset(self) -> bool:
+        """True once :meth:`reset` has been called for every copy."""
+        return self._is_reset
+
+    def require_reset(self) -> None:
+        if not self._is_reset:
+            raise RuntimeError("call reset() before using the environment")
+
+    def max_steps_of(self, b: int) -> int:
+        """Copy ``b``'s truncation horizon in env steps."""
+        return int(self.scenarios.max_steps[b])
+
+    def set_max_steps(self, max_steps: int | None) -> None:
+        """Override the truncation horizon (env steps) of the current and all later episodes.
+
+        ``None`` restores the config's / scenarios' horizon from the next reset on.
+        """
+        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
+                                      or max_steps < 1):
+            raise ValueError(f"max_steps must be None or an integer >= 1, got {max_steps!r}")
+        self.max_steps_override = None if max_steps is None else int(max_steps)
+        if max_steps is not None:
+            self.scenarios.max_steps[:] = int(max_steps)
+
+    # ------------------------------------------------------------------ reset
+    def reset(self, seed: int | Sequence[int] | None = None, copies: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
+        """Start new episodes in ``copies`` (default: all) and return the observations of all copies.
+
+        Args:
+            seed: None (continue each copy's generator; fresh entropy for a never-seeded
+                copy), an int (copy b gets ``seed + b``, counted within ``copies``) or one
+                int per reset copy.
+            copies: indices or a (B,) bool mask of the copies to reset.
+
+        Returns:
+            (B, N, obs_dim) float32 observations.
+        """
+        idx = self._copy_indices(copies)
+        if not self._is_reset and idx.size != self.num_envs:
+            raise RuntimeError("the first reset() must reset every copy")
+        for b, s in zip(idx.tolist(), _seed_list(seed, idx.size)):
+            if s is not None or not self._seeded[b]:
+                self.np_random[b], _ = seeding.np_random(s)
+                self._seeded[b] = True
+            sc = make_scenario(self.scenario_spec, self.np_random[b], **self.scenario_options)
+            self._install(b, sc)
+        self._start_episodes(idx)
+        self._is_reset = True
+        return self.observe()
+
+    def _copy_indices(self, copies) -> np.ndarray:
+        if copies is None:
+            return np.arange(self.num_envs)
+        c = np.asarray(copies)
+        if c.dtype == bool:
+            if c.shape != (self.num_envs,):
+                raise ValueError(f"a copy mask must have shape ({self.num_envs},), got {c.shape}")
+            return np.flatnonzero(c)
+        c = c.astype(np.int64).reshape(-1)
+        if c.size and (c.min() < 0 or c.max() >= self.num_envs):
+            raise ValueError(f"copy indices must lie in [0, {self.num_envs}), got {c.tolist()}")
+        return c
+
+    def _install(self, b: int, sc: Scenario) -> None:
+        """Make ``sc`` copy ``b``'s scenario and derive its constants."""
+        cfg = self.config
+        max_steps = self.max_steps_override or math.ceil(sc.max_steps / cfg.substeps)
+        self.scenarios.set_copy(b, sc, cfg.sensing_radius, max_steps)
+        lim = sc.limits
+        ud = lim.u_desired
+        sensing = float(self.scenarios.sensing_radius[b])
+        self._inv_step[b] = 1.0 / (ud * sc.dt)
+        # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.actions_to_controls)
+        self._act_base[b] = np.stack([ud, np.zeros_like(ud), np.zeros_like(ud)], axis=-1)
+        self._act_hi[b] = np.stack([lim.u_max - ud, lim.climb_limit, lim.omega_max], axis=-1)
+        self._act_lo[b] = np.stack([ud - lim.u_min, -lim.descent_limit, lim.omega_max], axis=-1)
+        # limit check on the applied [u, alpha, omega], with dynamics.limit_violations' tolerance
+        tol_u = 1e-9 * np.maximum(np.abs(lim.u_max), np.abs(lim.u_min))
+        self._lim_lo[b] = np.stack([lim.u_min - tol_u, lim.descent_limit * (1 + 1e-9), -lim.omega_max * (1 + 1e-9)], -1)
+        self._lim_hi[b] = np.stack([lim.u_max + tol_u, lim.climb_limit * (1 + 1e-9), lim.omega_max * (1 + 1e-9)], -1)
+        # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
+        self._effort_w[b] = 1.0 / (3.0 * np.stack(
+            [lim.u_max - lim.u_min, np.maximum(lim.climb_limit, -lim.descent_limit), lim.omega_max], axis=-1))
+        self._level_tol[b] = 1e-9 * float(np.max(ud))  # |w| below this is level flight
+        self._static_own[b] = np.stack(
+            [lim.u_min / ud, lim.u_max / ud, np.tan(lim.climb_limit), np.tan(lim.descent_limit),
+             lim.omega_max * sensing / ud], axis=-1)
+        self._v_scale[b] = float(np.max(sc.sep_h) / np.max(sc.sep_v))
+        self._goal_scale[b] = float(sc.workspace.horizontal_radius)
+        self._ws_r2[b] = float(sc.workspace.radius) ** 2
+        ws = sc.workspace
+        self._arr_r[b] = sc.arrival_radius
+        self._head_tol[b] = sc.arrival_heading_tol
+        self._ws_cxy[b] = complex(ws.center[0], ws.center[1])
+        self._ws_cz[b] = ws.center[2]
+        self._ws_r[b] = ws.radius
+        self._ws_zlo[b] = ws.z_min if ws.shape == "cylinder" else -np.inf
+        self._ws_zhi[b] = ws.z_max if ws.shape == "cylinder" else np.inf
+        sph = self.scenarios.ws_sphere
+        self._ws_all_sphere = bool(sph.all())
+        self._ws_all_cylinder = bool(not sph.any())
+        if self.dense:
+            self._pair_sh[b] = pair_zone(sc.sep_h[:, None], sc.sep_h[None, :])
+            self._pair_sv[b] = pair_zone(sc.sep_v[:, None], sc.sep_v[None, :])
+            self._pair_contact[b] = lim.radius[:, None] + lim.radius[None, :]
+            zone = np.minimum(self._pair_sh[b], self._pair_sv[b])
+            self._contact_in_zone_b[b] = bool(np.all(self._pair_contact[b] <= zone))
+            self._contact_in_zone = bool(self._contact_in_zone_b.all())
+
+    def _start_episodes(self, idx: np.ndarray) -> None:
+        """Initial state of the copies ``idx`` from their installed scenarios (vectorised)."""
+        tr, sb = self.traffic, self.scenarios
+        tr.pos[idx] = sb.start_pos[idx]
+        tr.heading[idx] = wrap_angle(sb.start_heading[idx])
+        tr.u[idx] = sb.limits.u_desired[idx]
+        tr.w[idx] = 0.0
+        tr.omega[idx] = 0.0
+        tr.active[idx] = True
+        tr.goal[idx] = sb.goal_pos[idx]
+        tr.goal_heading[idx] = sb.goal_heading[idx]
+        tr.time[idx] = 0.0
+        tr.steps[idx] = 0
+        tr.age[idx] = 0
+        self._dist[idx] = _norm3(sb.goal_pos[idx] - sb.start_pos[idx])
+        self.metrics.reset_copies(idx, sb.start_pos[idx], sb.limits.u_desired[idx])
+        self.rewards.terms[idx] = 0.0
+        self._pending_reset[idx] = False
+        self._rel = None
+        if self._record:
+            for b in idx.tolist():
+                self._hist[b] = {k: [] for k in _HISTORY_KEYS}
+                self._record_row(b)
+
+    # ------------------------------------------------------------------ observe
+    def observe(self) -> np.ndarray:
+        """(B, N, obs_dim) float32 observations of the current state (layout: :mod:`nfair_env.observations`)."""
+        tr, sb = self.traffic, self.scenarios
+        rel = self._rel
+        self._rel = None
+        return build_observations(
+            tr.pos, tr.heading, tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, self._static_own,
+            sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
+            self.config.n_neighbours, float(self.config.obs_clip), geometry=rel,
+            pair_sh=self._pair_sh if self.dense else None, pair_sv=self._pair_sv if self.dense else None,
+            scratch=self._scratch,
+        )
+
+    # ------------------------------------------------------------------ step
+    def step(self, actions: np.ndarray) -> StepOutput:
+        """Advance every copy by one env step (``config.substeps`` substeps).
+
+        Args:
+            actions: (B, N, 3) finite actions in the action box (finite values outside it are
+                clipped to it); rows of slots that are not flying are ignored.
+
+        Returns:
+            A :class:`StepOutput`.
+
+        Raises:
+            ValueError: wrong shape or non-finite values (nothing is changed).
+            RuntimeError: before the first reset.
+        """
+        self.require_reset()
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, self.n_aircraft, 3):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {self.n_aircraft}, 3), got {a.shape}")
+        if not np.isfinite(a).all():
+            raise ValueError("actions must be finite (no NaN or inf)")
+        return self._step(a)
+
+    def _step(self, a: np.ndarray) -> StepOutput:
+        reset_now = self._pending_reset.copy()
+        stepping = None
+        if reset_now.any():
+            idx = np.flatnonzero(reset_now)
+            self.reset(copies=idx)
+            stepping = ~reset_now
+        was_active, terminated, truncated, outcome = self._advance(a, stepping)
+        rewards = self.rewards.total()
+        rewards *= was_active
+        over = (terminated | truncated).any(axis=1) & ~self.traffic.active.any(axis=1)
+        finished: dict[int, EpisodeMetrics] = {}
+        for b in np.flatnonzero(over).tolist():  # only the copies that end now
+            finished[b] = self.last_episode_metrics[b] = self.metrics.finish(b)
+        obs = self.observe()
+        final_obs = None
+        if over.any():
+            if self.autoreset_mode == "next_step":
+                self._pending_reset |= over
+            elif self.autoreset_mode == "same_step":
+                final_obs = obs
+                obs = self.reset(copies=np.flatnonzero(over))
+                reset_now = reset_now | over
+        return StepOutput(obs, rewards, terminated, truncated, outcome, over, reset_now, final_obs, finished)
+
+    def _advance(self, actions: np.ndarray, stepping: np.ndarray | None):
+        """Dynamics, proximity, rewards, terminations and metrics of one env step.
+
+        Written for few, large numpy calls: the controls are held over the substeps, so
+        everything that depends on them alone (chord length, climb, effort, limit checks,
+        the motion integrals' rates) is computed once per step, and the per-substep sums
+        (distance closed, substeps flown) become reward terms and metrics once at the end.
+        Horizontal positions are handled as complex numbers ``x + iy`` (views of tr.pos).
+        """
+        tr, sb, mt = self.traffic, self.scenarios, self.metrics
+        fly = tr.active.copy() if stepping is None else tr.active & stepping[:, None]
+        was_active = fly.copy()
+        all_active = bool(fly.all())
+        b_, n = fly.shape
+        dt = sb.dt
+        # ---- action map (nfair_env.dynamics.actions_to_controls, on the packed (B, N, 3) array)
+        a = np.minimum(np.maximum(actions, -1.0), 1.0)
+        phys = self._act_base + a * np.where(a >= 0.0, self._act_hi, self._act_lo)  # [u, alpha, omega]
+        if not all_active:
+            phys *= fly[..., None]
+        u, alpha, om = phys[..., 0], phys[..., 1], phys[..., 2]
+        w = np.tan(alpha)
+        w *= np.abs(u)
+        tr.u, tr.w, tr.omega = u, w, om
+        # ---- what the held controls fix for the whole step
+        dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
+        effort = np.einsum("bnk,bnk->bn", dev, self._effort_w)
+        viol = np.logical_or.reduce((phys < self._lim_lo) | (phys > self._lim_hi), axis=2)
+        aw = np.abs(w)
+        dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrands
+        rates = np.empty((b_, n, 6))  # per substep flown: path, time, level time, effort (3)
+        speed3 = np.hypot(u, w, out=rates[..., 0])
+        speed3 *= dt
+        rates[..., 1] = dt
+        np.multiply(aw <= self._level_tol, dt, out=rates[..., 2])
+        np.multiply(dev, dt, out=rates[..., 3:6])
+        half = om * (0.5 * dt)
+        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+        chord = u * dt
+        chord *= sinc
+        dz = w * dt
+        # ---- substeps
+        terms = self.rewards.terms
+        terms.fill(0.0)
+        outcome = np.zeros((b_, n), dtype=np.int8)
+        closed_sum = np.zeros((b_, n))
+        n_fly = None if all_active else np.zeros((b_, n))
+        n_alive = np.zeros(b_, np.int64)
+        k_done = 0
+        pxy, pz, gxy, gz = self._pxy, self._pz, self._gxy, self._gz
+        for _ in range(self.config.substeps):
+            # model (1), exact: the chord of the arc along the mid-step heading (dynamics.step_dynamics)
+            mid = tr.heading + half
+            if all_active:
+                pxy += chord * (np.cos(mid) + 1j * np.sin(mid))
+                pz += dz
+                mid += half
+                mid += np.pi
+                tr.heading = np.subtract(np.mod(mid, 2.0 * np.pi, out=mid), np.pi, out=mid)
+                n_alive += 1
+                k_done += 1
+                tr.time += dt
+            else:
+                alive = np.logical_or.reduce(fly, axis=1)
+                if not alive.any():
+                    break
+                ffly = fly.astype(np.float64)
+                pxy += (chord * ffly) * (np.cos(mid) + 1j * np.sin(mid))
+                pz += dz * ffly
+                tr.heading = np.where(fly, (mid + half + np.pi) % (2.0 * np.pi) - np.pi, tr.heading)
+                n_alive += alive
+                n_fly += ffly
+                tr.time += dt * alive
+            d_now = np.hypot(np.abs(gxy - pxy), gz - pz)
+            closed_sum += self._dist - d_now  # 0 for aircraft that did not move
+            self._dist = d_now
+            if self.dense:
+                los_any, collided, n_coll = self._proximity_dense(fly, all_active, dt)
+            else:
+                los_any, collided, n_coll = self._proximity_sparse(fly, dt)
+            if los_any is not None:
+                terms[..., _LOS] += los_any
+            # ---- terminations
+            near = d_now <= self._arr_r
+            if near.any():
+                herr = np.abs((tr.heading - tr.goal_heading + np.pi) % (2.0 * np.pi) - np.pi)
+                arrived = near & (herr <= self._head_tol) & fly
+            else:
+                arrived = None
+            out = self._outside()
+            left = (out & fly) if out.any() else None
+            if collided is not None:
+                mt.collisions += n_coll
+                if arrived is not None:
+                    arrived &= ~collided
+                if left is not None:
+                    left &= ~collided
+            if left is not None and arrived is not None:
+                left &= ~arrived
+            if arrived is not None or left is not None or collided is not None:
+                ended = np.zeros((b_, n), bool)
+                if collided is not None:
+                    ended |= collided
+                    outcome[collided] = COLLISION
+                    terms[..., _COLLISION] += collided
+                    mt.collided |= collided
+                if arrived is not None:
+                    ended |= arrived
+                    outcome[arrived] = ARRIVED
+                    terms[..., _ARRIVAL] += arrived
+                    mt.arrived |= arrived
+                    mt.arrival_time[arrived] = np.broadcast_to(tr.time[:, None], arrived.shape)[arrived]
+                    mt.arrival_pos[arrived] = tr.pos[arrived]
+                if left is not None:
+                    ended |= left
+                    outcome[left] = LEFT_WORKSPACE
+                    terms[..., _LEFT] += left
+                    mt.left |= left
+                if ended.any():
+                    if all_active:  # from now on, count the substeps flown per slot
+                        n_fly = np.full((b_, n), float(k_done))
+                        all_active = False
+                    fly = fly & ~ended
+                    tr.active = tr.active & ~ended
+            if self._record:
+                for b in np.flatnonzero(np.logical_or.reduce(was_active, axis=1)).tolist():
+                    self._record_row(b)
+        # ---- the step's sums -> reward terms and metrics
+        if n_fly is None:
+            n_fly = float(k_done) if stepping is None else float(k_done) * was_active
+        inv_step = self._inv_step
+        np.multiply(closed_sum, inv_step, out=terms[..., _PROGRESS])
+        detour = speed3 * n_fly
+        detour -= closed_sum
+        np.multiply(detour, inv_step, out=terms[..., _DETOUR])
+        terms[..., _TIME] = n_fly
+        np.multiply(effort, n_fly, out=terms[..., _EFFORT])
+        mt.motion += rates * (n_fly[..., None] if isinstance(n_fly, np.ndarray) else n_fly)
+        if all_active and stepping is None:
+            if viol.any():
+                mt.limit_violations += np.add.reduce(viol, axis=1) * n_alive
+        else:
+            mt.limit_violations += np.add.reduce(viol & was_active, axis=1) * n_alive
+        mt.steps += n_alive
+        mt.time[:] = tr.time
+        if stepping is None:
+            tr.steps += 1
+            tr.age += 1
+        else:
+            tr.steps += stepping
+            tr.age += stepping[:, None]
+        terminated = was_active & ~fly
+        over = tr.steps >= sb.max_steps
+        if over.any():
+            over &= np.logical_or.reduce(fly, axis=1)
+            if stepping is not None:
+                over &= stepping
+        if over.any():
+            truncated = fly & over[:, None]
+            outcome[truncated] = TRUNCATED
+            tr.active = tr.active & ~truncated
+        else:
+            truncated = np.zeros((b_, n), bool)
+        return was_active, terminated, truncated, outcome
+
+    def _proximity_dense(self, fly: np.ndarray, all_active: bool, dt: float):
+        """One substep of pairwise work on (B, N, N) matrices: LoS, collisions, separation metrics.
+
+        Horizontal relative positions are complex numbers ``(x_j - x_i) + i (y_j - y_i)``
+        (``abs`` is ``hypot``), which halves the calls. Leaves the geometry in ``self._rel`` =
+        (rxy complex, rz, dh, s), each (B, N, N), for the observations.
+        """
+        pos = self.traffic.pos
+        pxy = pos[..., :2].view(np.complex128)[..., 0]
+        pz = pos[..., 2]
+        w = self._scratch
+        shape = self._pair_sh.shape
+        rxy = np.subtract(pxy[:, None, :], pxy[:, :, None], out=w.get("rxy", shape, np.complex128))  # q_j - q_i
+        rz = np.subtract(pz[:, None, :], pz[:, :, None], out=w.get("rz", shape))
+        dh = np.abs(rxy, out=w.get("dh", shape))
+        s = normalised_separation(dh, rz, self._pair_sh, self._pair_sv, out=w.get("s", shape), work=w.get("sm", shape))
+        b = shape[0]
+        sm = w.get("sm", shape)
+        if all_active:
+            ok = None
+            np.add(s, self._diag_inf, out=sm)
+        else:
+            ok = np.logical_and(fly[:, :, None], fly[:, None, :], out=w.get("ok", shape, bool))
+            ok &= self._not_self
+            sm.fill(np.inf)
+            np.copyto(sm, s, where=ok)
+        self._rel = (rxy, rz, dh, s)
+        smin = np.minimum.reduce(sm.reshape(b, -1), axis=1)
+        if (smin < 1.0).any():
+            los = in_los(sm)
+            self.metrics.add_separation_dense(smin, los, dt)
+            los_any = np.logical_or.reduce(los, axis=2)
+        else:
+            self.metrics.add_separation_dense(smin, None, dt)
+            los_any = None
+        if self._contact_in_zone and los_any is None:
+            return None, None, None  # a collision would be a LoS: none this substep
+        coll = in_collision(dh, rz, self._pair_contact)
+        coll &= self._not_self if ok is None else ok
+        if not coll.any():
+            return los_any, None, None
+        n_coll_b = np.add.reduce(coll.reshape(b, -1), axis=1) // 2
+        return los_any, np.logical_or.reduce(coll, axis=2), n_coll_b
+
+    def _proximity_sparse(self, fly: np.ndarray, dt: float):
+        """One substep of pairwise work with a spatial index per copy (N > DENSE_MAX_N)."""
+        from ..conflicts import collisions, pair_separation
+
+        tr, sb, mt = self.traffic, self.scenarios, self.metrics
+        b_, n = fly.shape
+        in_los_any = np.zeros((b_, n), bool)
+        collided = np.zeros((b_, n), bool)
+        n_coll = np.zeros(b_, np.int64)
+        for b in range(b_):  # per copy: one spatial index each
+            act = np.flatnonzero(fly[b])
+            if act.size == 0:
+                continue
+            pos = tr.pos[b, act]
+            sep = pair_separation(pos, sb.sep_h[b, act], sb.sep_v[b, act], SEPARATION_CAP)
+            pi, pj = act[sep.pairs[:, 0]], act[sep.pairs[:, 1]]
+            mt.add_separation_sparse(b, pi, pj, sep.norm_sep, dt)
+            los = sep.norm_sep < 1.0
+            in_los_any[b, pi[los]] = True
+            in_los_any[b, pj[los]] = True
+            cp = act[collisions(pos, sb.limits.radius[b, act])]
+            if cp.size:
+                collided[b, cp.ravel()] = True
+                n_coll[b] = cp.shape[0]
+        if n_coll.any():
+            return in_los_any, collided, n_coll
+        return in_los_any, None, None
+
+    def _outside(self) -> np.ndarray:
+        """(B, N) bool: aircraft outside their copy's workspace (sphere or cylinder; boundary is inside)."""
+        dh = np.abs(self._pxy - self._ws_cxy)
+        if self._ws_all_sphere:
+            return np.hypot(dh, self._pz - self._ws_cz) > self._ws_r
+        if self._ws_all_cylinder:
+            pz = self._pz
+            return (dh > self._ws_r) | (pz < self._ws_zlo) | (pz > self._ws_zhi)
+        sph = np.hypot(dh, self._pz - self._ws_cz) > self._ws_r
+        cyl = (dh > self._ws_r) | (self._pz < self._ws_zlo) | (self._pz > self._ws_zhi)
+        return np.where(self.scenarios.ws_sphere[:, None], sph, cyl)
+
+    # ------------------------------------------------------------------ history
+    def _record_row(self, b: int) -> None:
+        tr, h = self.traffic, self._hist[b]
+        h["t"].append(float(tr.time[b]))
+        h["pos"].append(tr.pos[b].copy())
+        h["heading"].append(tr.heading[b].copy())
+        h["u"].append(tr.u[b].copy())
+        h["w"].append(tr.w[b].copy())
+        h["omega"].append(tr.omega[b].copy())
+        h["active"].append(tr.active[b].copy())
+
+    def history(self, b: int = 0) -> dict[str, np.ndarray]:
+        """Copy ``b``'s recorded trajectory of the current episode (``record_history``).
+
+        Keys: t (T,), pos (T, N, 3), heading (T, N), u, w, omega (T, N) (controls applied over
+        the substep ending at t), active (T, N). Row 0 is the initial state.
+        """
+        if not self._record:
+            raise ValueError("history is only recorded with EnvConfig(record_history=True) or a render mode")
+        self.require_reset()
+        return {k: np.asarray(v) for k, v in self._hist[b].items()}
+
+    def enable_history(self) -> None:
+        """Record trajectories from the next reset on (used by render modes)."""
+        self._record = True
+
+    # ------------------------------------------------------------------ scoring
+    def episode_metrics(self, b: int = 0) -> EpisodeMetrics:
+        """Copy ``b``'s scores of the current episode so far (final once its aircraft have all ended)."""
+        self.require_reset()
+        return self.metrics.finish(int(b))
+
+    def reward_breakdown(self, b: int, slot: int) -> dict[str, float]:
+        """Unweighted reward terms of slot ``slot`` of copy ``b`` over the last step."""
+        return self.rewards.breakdown(b, slot)
+
+    # ------------------------------------------------------------------ respawn
+    def respawn(self, mask: np.ndarray, max_tries: int = 50) -> np.ndarray:
+        """Put new aircraft into finished slots (continuous traffic for training).
+
+        Each new aircraft flies its slot's original route rotated about the workspace's
+        vertical axis by a random angle (so it stays inside a sphere/cylinder workspace),
+        the first of ``max_tries`` angles (drawn at once from the copy's generator) that
+        starts it with normalised separation >= 2 from every flying aircraft of its copy;
+        slots of one copy are filled in slot order, each seeing the ones placed before it.
+        Where no angle works the slot stays empty. Episode metrics are not meaningful once
+        aircraft have been respawned.
+
+        Args:
+            mask: (B, N) bool, the slots to fill (all must be inactive).
+
+        Returns:
+            (B, N) bool, True where an aircraft was placed.
+        """
+        self.require_reset()
+        m = np.asarray(mask, dtype=bool)
+        if m.shape != (self.num_envs, self.n_aircraft):
+            raise ValueError(f"mask must have shape ({self.num_envs}, {self.n_aircraft}), got {m.shape}")
+        tr, sb = self.traffic, self.scenarios
+        if (m & tr.active).any():
+            b, i = np.argwhere(m & tr.active)[0]
+            raise ValueError(f"slot {i} of copy {b} is still active")
+        placed = np.zeros_like(m)
+        for b in np.flatnonzero(m.any(axis=1)).tolist():  # copies with slots to fill
+            sc = sb.scenarios[b]
+            centre = sb.ws_center[b]
+            angles = self.np_random[b].uniform(-np.pi, np.pi, (int(m[b].sum()), max_tries))
+            c, s = np.cos(angles), np.sin(angles)
+            for row, i in enumerate(np.flatnonzero(m[b]).tolist()):  # the few slots that ended
+                rs = sc.start_pos[i] - centre
+                rg = sc.goal_pos[i] - centre
+                cr, sr = c[row], s[row]
+                start = centre + np.stack([cr * rs[0] - sr * rs[1], sr * rs[0] + cr * rs[1],
+                                           np.full(max_tries, rs[2])], axis=-1)
+                goal = centre + np.stack([cr * rg[0] - sr * rg[1], sr * rg[0] + cr * rg[1],
+                                          np.full(max_tries, rg[2])], axis=-1)
+                others = np.flatnonzero(tr.active[b])
+                d = tr.pos[b, others][None, :, :] - start[:, None, :]
+                sep = normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2],
+                                            pair_zone(sc.sep_h[i], sc.sep_h[others]),
+                                            pair_zone(sc.sep_v[i], sc.sep_v[others]))
+                ok = (sep >= 2.0).all(axis=1) & sc.workspace.contains(start) & sc.workspace.contains(goal)
+                if not ok.any():
+                    continue
+                k = int(np.argmax(ok))
+                ang = float(angles[row, k])
+                tr.pos[b, i], tr.goal[b, i] = start[k], goal[k]
+                tr.heading[b, i] = wrap_angle(sc.start_heading[i] + ang)
+                tr.goal_heading[b, i] = wrap_angle(sc.goal_heading[i] + ang)
+                tr.u[b, i], tr.w[b, i], tr.omega[b, i] = sc.limits.u_desired[i], 0.0, 0.0
+                tr.active[b, i] = True
+                tr.age[b, i] = 0
+                self._dist[b, i] = _norm3(goal[k] - start[k])
+                self.metrics.start[b, i] = start[k]
+                placed[b, i] = True
+        self._rel = None
+        return placed
