@@ -176,3 +176,15 @@ def test_batched_nf_on_the_vector_env_equals_single_envs(name, kw):
                                           err_msg=f"copy {b} step {t}")
             envs[b].step(singles[b].act(envs[b]))
         venv.step(controls_to_actions(out[..., 0], out[..., 1], out[..., 2], sb.limits) * tr.active[..., None])
+
+
+def test_large_batch_equals_single():
+    # B = 64: the potential's assembly switches to per-component arrays above a size; the
+    # arithmetic is the same, so copy b still equals the single-copy call bit for bit
+    scs = _scenarios("random_atc", {"n_aircraft": 5}, range(300, 364))
+    sb = ScenarioBatch.from_scenarios(scs)
+    tr = _traffic(scs)
+    tr.active[::5, 3] = False
+    out = NFPolicy(NFOptions(law="aircraft")).controls(tr, sb)
+    for b in range(0, 64, 9):  # bounded: 8 of the copies
+        np.testing.assert_array_equal(out[b], NFPolicy(NFOptions(law="aircraft")).controls(_row(tr, b), scs[b]))

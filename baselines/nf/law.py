@@ -206,7 +206,11 @@ def _arr(x: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Scalar or array broadcastable to ``shape`` -> float64 array of ``shape`` (a view when possible)."""
     if type(x) is np.ndarray and x.dtype == np.float64 and x.shape == shape:
         return x
+    if type(x) is float:
+        return np.full(shape, x)
     a = np.asarray(x, dtype=np.float64)
+    if a.ndim == 0:
+        return np.full(shape, float(a))
     try:
         return np.broadcast_to(a, shape)
     except ValueError:

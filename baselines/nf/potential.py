@@ -237,6 +237,36 @@ def _rvf_dense(B: np.ndarray, lam: float, h: float) -> tuple[np.ndarray, np.ndar
 
 
 # --------------------------------------------------------------------------------------
+# axis moves (np.moveaxis costs ~10 us of Python per call; these are plain transposes)
+# --------------------------------------------------------------------------------------
+
+
+#: Up to this many position components (3 x aircraft), :func:`assemble` works on (..., 3)
+#: arrays (fewer numpy calls), above it per component (no 3-long inner loops).
+_SMALL = 192
+
+
+@lru_cache(maxsize=None)
+def _perm_front(nd: int) -> tuple[int, ...]:
+    return (nd - 1,) + tuple(range(nd - 1))
+
+
+@lru_cache(maxsize=None)
+def _perm_back(nd: int, first: int) -> tuple[int, ...]:
+    return tuple(range(first)) + tuple(range(first + 1, nd)) + (first,)
+
+
+def _front(a: np.ndarray) -> np.ndarray:
+    """View of ``a`` with its last axis moved to the front."""
+    return a if a.ndim < 2 else a.transpose(_perm_front(a.ndim))
+
+
+def _back(a: np.ndarray, first: int = 0) -> np.ndarray:
+    """View of ``a`` with axis ``first`` moved to the end."""
+    return a if a.ndim - first < 2 else a.transpose(_perm_back(a.ndim, first))
+
+
+# --------------------------------------------------------------------------------------
 # the algebra (one copy, both layouts)
 # --------------------------------------------------------------------------------------
 
@@ -289,14 +319,21 @@ def assemble(
         contact or outside the workspace ball (beta0 <= 0), where phi = 1 and grad = cgp = 0.
     """
     k = params.k
-    qc = (q[..., 0], q[..., 1], q[..., 2])
-    ec = tuple(qc[i] - goals[..., i] for i in range(3))
-    ex, ey, ez = ec
-    qx, qy, qz = qc
-    gamma = ex * ex + ey * ey + ez * ez  # the order of np.add.reduce over the last axis
+    small = q.size <= _SMALL  # few aircraft: fewer, (..., 3)-wide numpy calls (same arithmetic)
+    if small:
+        e = q - goals
+        ex, ey = e[..., 0], e[..., 1]
+        gamma = np.add.reduce(e * e, -1)
+        q2 = np.add.reduce(q * q, -1)
+    else:
+        qc = (q[..., 0], q[..., 1], q[..., 2])
+        ec = tuple(qc[i] - goals[..., i] for i in range(3))
+        ex, ey, ez = ec
+        gamma = ex * ex + ey * ey + ez * ez  # the order of np.add.reduce over the last axis
+        q2 = qc[0] * qc[0] + qc[1] * qc[1] + qc[2] * qc[2]
     p = ex * jx + ey * jy
     H = params.eps_nh + p * p
-    beta0 = rw * rw - (qx * qx + qy * qy + qz * qz)
+    beta0 = rw * rw - q2
     collided = (beta0 <= 0.0) | contact
     N = gamma
     fp = None
@@ -315,14 +352,19 @@ def assemble(
     # grad = 2 B c e - a Jhat_d + 2 H G nkc q + cg grad G
     c2 = 2.0 * B * c
     hq = 2.0 * H * G * nkc
-    grad = np.empty(phi.shape + (3,))
-    for i, jc in enumerate((jx, jy, None)):  # the three components
-        t = c2 * ec[i]
-        t += hq * qc[i]
-        t += cg * grad_G[i]
-        if jc is not None:
-            t -= a * jc
-        grad[..., i] = t
+    if small:
+        grad = c2[..., None] * e + hq[..., None] * q + cg[..., None] * _back(grad_G)
+        grad[..., 0] -= a * jx
+        grad[..., 1] -= a * jy
+    else:
+        grad = np.empty(phi.shape + (3,))
+        for i, jc in enumerate((jx, jy, None)):  # the three components
+            t = c2 * ec[i]
+            t += hq * qc[i]
+            t += cg * grad_G[i]
+            if jc is not None:
+                t -= a * jc
+            grad[..., i] = t
     cgp = -cg
     if anyc:
         phi[collided] = 1.0
@@ -355,6 +397,14 @@ class Evaluation(NamedTuple):
     cgp: np.ndarray
     w: np.ndarray | None
     x: np.ndarray | None
+
+
+@lru_cache(maxsize=64)
+def _off_diagonal(n: int, nblk: int) -> np.ndarray:
+    """(N, N) + (1,) * nblk bool, False on the diagonal (read-only, cached)."""
+    m = ~np.eye(n, dtype=bool).reshape((n, n) + (1,) * nblk)
+    m.setflags(write=False)
+    return m
 
 
 class Neighbourhood:
@@ -398,15 +448,14 @@ class Neighbourhood:
         n = radii.shape[-1]
         blk = radii.shape[:-1]
         ds = np.asarray(sensing_radius, dtype=np.float64)
-        rT = np.moveaxis(radii, -1, 0)  # (N,) + blocks
+        rT = _front(radii)  # (N,) + blocks
         rs = rT[None] + rT[:, None]  # [j, i] = r_j + r_i
         rs2 = rs * rs
         bs = ds**2 - rs2
-        off = ~np.eye(n, dtype=bool).reshape((n, n) + (1,) * len(blk))
+        off = _off_diagonal(n, len(blk))
         if valid is not None:
-            off = off & np.moveaxis(np.asarray(valid, dtype=bool), -1, 0)[:, None]
-        off = np.broadcast_to(off, rs2.shape)
-        if n > 1 and np.any(bs[off] <= 0.0):
+            off = off & _front(np.asarray(valid, dtype=bool))[:, None]
+        if n > 1 and np.any((bs <= 0.0) & off):
             raise ValueError("NFParams.sensing_radius must exceed r_i + r_j for every pair")
         out.rs2 = np.where(off, rs2, -2.0)
         out.bs = np.where(off, bs, 1.0)
@@ -523,11 +572,10 @@ class Neighbourhood:
             raise ValueError("the dense layout supports only NFParams.form 'product'")
         rs2, bs = self._geometry(self_pos.ndim - 2)
         # per-component pair differences, [j, i, ...] = q_i - q_j, (N_j, N_i) + L
-        d = [np.moveaxis(self_pos[..., c], -1, 0)[None] - np.moveaxis(nbr_pos[..., c], -1, 0)[:, None]
-             for c in range(3)]
+        d = [_front(self_pos[..., c])[None] - _front(nbr_pos[..., c])[:, None] for c in range(3)]
         x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - rs2) / bs  # diagonal and inactive: >= 2
         if x.min() <= 0.0:
-            contact = np.moveaxis(np.minimum.reduce(x, 0) <= 0.0, 0, -1)
+            contact = _back(np.minimum.reduce(x, 0) <= 0.0)
         else:
             contact = np.zeros(self_pos.shape[:-1], dtype=bool)
         # x < 0 only on rows of collided aircraft, which are overwritten: clip at 1 only
@@ -544,14 +592,14 @@ class Neighbourhood:
         suf[-1] = 1.0
         if nn > 1:
             np.multiply.accumulate(bh[:0:-1], 0, out=suf[-2::-1])
-        G = np.moveaxis(pre[-1], 0, -1).copy()
+        G = _back(pre[-1]).copy()
         wl = pre[:-1] * suf * spd  # (dG_i/dbhat_ij) S'(x_ij) 2 / bs
         w3 = np.empty((3,) + wl.shape)
         gG = np.empty((3,) + wl.shape[1:])
         for c in range(3):  # the three components
             np.multiply(wl, d[c], out=w3[c])  # (dG_i/dbhat_ij) grad_i bhat_ij
             np.add.reduce(w3[c], 0, out=gG[c])  # sum over j, in slot order
-        grad_G = np.moveaxis(gG, 1, -1).copy()  # (3,) + A
+        grad_G = _back(gG, 1).copy()  # (3,) + A
         phi, grad, cgp, col = assemble(self_pos, goals, jx, jy, rw, G, grad_G, contact, params)
         return Evaluation(phi, grad, col, G, cgp, w3 if need_pairs else None, x)
 
@@ -609,10 +657,10 @@ class Neighbourhood:
         """
         if self.layout == "dense":  # sum over j in slot order of w_ij . v_j
             w = ev.w
-            t = w[0] * np.moveaxis(vel[..., 0], -1, 0)[:, None]
-            t += w[1] * np.moveaxis(vel[..., 1], -1, 0)[:, None]
-            t += w[2] * np.moveaxis(vel[..., 2], -1, 0)[:, None]
-            return ev.cgp * np.moveaxis(np.add.reduce(t, 0), 0, -1)
+            t = w[0] * _front(vel[..., 0])[:, None]
+            t += w[1] * _front(vel[..., 1])[:, None]
+            t += w[2] * _front(vel[..., 2])[:, None]
+            return ev.cgp * _back(np.add.reduce(t, 0))
         n = self.shape[0]
         if not self.pi.shape[0]:
             return np.zeros(n)
