@@ -42,7 +42,8 @@ def run(suite: str, law: str, radius_nm: float, epsilon: float) -> dict:
     pe = np.array([e["metrics"]["path_efficiency"] for e in eps], dtype=float)
     return {
         "radius_nm": radius_nm, "epsilon": epsilon, "episodes": len(eps),
-        "arrival": s["arrival_rate"]["mean"], "los": s["los_count"]["mean"], "los_total": int(sum(e["metrics"]["los_count"] for e in eps)),
+        "arrival": s["arrival_rate"]["mean"], "los": s["los_count"]["mean"],
+        "los_total": int(sum(e["metrics"]["los_count"] for e in eps)),
         "collisions": int(sum(e["metrics"]["collisions"] for e in eps)), "path_eff": float(np.nanmean(pe)),
         "path_eff_ci": s["mean_path_efficiency"]["ci"], "min_sep": s["min_separation"]["mean"],
         "time_to_goal": s["mean_time_to_goal"]["mean"],
@@ -58,7 +59,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", default=None, help="also write the rows as JSON")
     args = ap.parse_args(argv)
     print(f"# NF law {args.law!r} on {args.suite}; d_s and epsilon grid")
-    print("| d_s NM | epsilon | episodes | arrival | LoS/ep | LoS total | collisions | path eff (arrived) | min sep | time to goal s | wall s |")
+    print("| d_s NM | epsilon | episodes | arrival | LoS/ep | LoS total | collisions | path eff (arrived) | min sep "
+          "| time to goal s | wall s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for r in args.radii_nm:

@@ -41,5 +41,6 @@ from .potential import (
 __all__ = [
     "NFFrame", "NFControls", "nf_controls", "NFOptions", "NFParams", "NFPolicy", "NFStats", "Potential", "potential",
     "potential_time_derivative", "neighbour_pairs", "goal_axes", "BLENDS", "COLLIDED_MODES", "FALLBACKS", "FORMS",
-    "FORWARD_OMEGA_MAX", "LAWS", "nf_aircraft_atc", "ATC_PRESET_SENSING_RADIUS", "NORMALISED_DESIRED_SPEED", "DENSE_EVAL_MAX_N", "DENSE_PAIRS_MAX_N", "RVF_MAX_OTHERS",
+    "FORWARD_OMEGA_MAX", "LAWS", "nf_aircraft_atc", "ATC_PRESET_SENSING_RADIUS", "NORMALISED_DESIRED_SPEED",
+    "DENSE_EVAL_MAX_N", "DENSE_PAIRS_MAX_N", "RVF_MAX_OTHERS",
 ]

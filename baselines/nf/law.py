@@ -258,7 +258,8 @@ def potential_stage(inp: LawInputs, params: NFParams, pairs: np.ndarray | None, 
     return PotentialStage(nh, ev, nh.dphidt(ev, inp.vel))
 
 
-def forward_mask(dh2: np.ndarray, G: np.ndarray, can_reverse: np.ndarray, r_belt: np.ndarray, fallback: str) -> np.ndarray:
+def forward_mask(dh2: np.ndarray, G: np.ndarray, can_reverse: np.ndarray, r_belt: np.ndarray,
+                 fallback: str) -> np.ndarray:
     """Where the forward law flies forward with the heading of -grad_h Phi (NF_SPEC §9.1).
 
     Outside the target cylinder and belt (horizontal distance > c + b), except, with
@@ -702,7 +703,8 @@ def nf_controls(
     g = pot.ev.grad
     out = NFControls(
         u=u, w=w, omega=omega, phi=pot.ev.phi, grad=g, dphidt=pot.dphidt, case2=case2, u_capped=u_capped,
-        omega_capped=omega_capped, reversing=(u < 0.0) | (turning & ~col), collided=col, sigma_phi=vs.sigma_phi, sigma_n=vs.sigma_n,
+        omega_capped=omega_capped, reversing=(u < 0.0) | (turning & ~col), collided=col, sigma_phi=vs.sigma_phi,
+        sigma_n=vs.sigma_n,
         sigma_alpha=vs.sigma_alpha, U=sp.U, P=sp.P, alpha_nh=sp.alpha_nh, phi_ref=phi_ref, phi_ref_dot=ref_dot,
         phi_dot_estimate=sp.P * u + g[..., 2] * w + pot.dphidt, turning=turning & ~col,
     )

@@ -205,8 +205,8 @@ class NFPolicy:
         self._c[b] = float(frame.length_to(sc.target_radius))
         if self.sensing_radius is not None:
             sensing_radius = self.sensing_radius
-        self._ds[b] = (float(frame.length_to(sensing_radius)) if self.use_scenario_sensing or self.sensing_radius is not None
-                       else self.base_params.sensing_radius)
+        own = self.use_scenario_sensing or self.sensing_radius is not None
+        self._ds[b] = float(frame.length_to(sensing_radius)) if own else self.base_params.sensing_radius
         self._rw[b] = frame.workspace_radius
 
     def _sync(self, sb: ScenarioBatch, age: np.ndarray | None) -> None:

@@ -431,7 +431,8 @@ class Neighbourhood:
     __slots__ = ("layout", "shape", "rs2", "bs", "pi", "pj", "rank", "kmax", "nb", "_stacked")
 
     @classmethod
-    def dense(cls, radii: np.ndarray, sensing_radius: np.ndarray | float, valid: np.ndarray | None = None) -> "Neighbourhood":
+    def dense(cls, radii: np.ndarray, sensing_radius: np.ndarray | float,
+              valid: np.ndarray | None = None) -> "Neighbourhood":
         """Dense blocks.
 
         Args:
@@ -466,7 +467,8 @@ class Neighbourhood:
         return out
 
     @classmethod
-    def sparse(cls, pairs: np.ndarray, radii: np.ndarray, sensing_radius: np.ndarray | float, nb: int | None = None) -> "Neighbourhood":
+    def sparse(cls, pairs: np.ndarray, radii: np.ndarray, sensing_radius: np.ndarray | float,
+               nb: int | None = None) -> "Neighbourhood":
         """A flat ordered pair list.
 
         Args:
