@@ -309,11 +309,14 @@ class NFPolicy:
         st = self.stats
         single = self._last_single
 
+        n_act = int(np.count_nonzero(act))
+        every = n_act == act.size
+
         def count(mask: np.ndarray) -> int:
-            return int(np.count_nonzero(mask & act))
+            return int(np.count_nonzero(mask if every else mask & act))
 
         st.steps += 1
-        st.agent_steps += int(np.count_nonzero(act))
+        st.agent_steps += n_act
         st.case2 += count(res.case2)
         st.u_capped += count(res.u_capped)
         st.omega_capped += count(res.omega_capped | (np.abs(oc) < np.abs(om) * (1 - 1e-12)))
@@ -324,8 +327,9 @@ class NFPolicy:
         changed = (np.abs(uc - u) > tol) | (np.abs(wc - w) > tol) | (np.abs(oc - om) > 1e-12)
         st.limit_clipped += count(changed)
         st.collided += count(res.collided)
-        rev = res.reversing & act
-        st.per_aircraft_reversing += rev[0] if single else rev
+        if res.reversing.any():
+            rev = res.reversing & act
+            st.per_aircraft_reversing += rev[0] if single else rev
         prev = self._prev_phi
         rise = res.phi - prev
         c = self._c if self.options.c is None else self.options.c

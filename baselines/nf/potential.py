@@ -247,8 +247,9 @@ _SMALL = 192
 
 
 @lru_cache(maxsize=None)
-def _perm_front(nd: int) -> tuple[int, ...]:
-    return (nd - 1,) + tuple(range(nd - 1))
+def _perm_front(nd: int, keep: int) -> tuple[int, ...]:
+    k = nd - 1 - keep
+    return (k,) + tuple(range(k)) + tuple(range(k + 1, nd))
 
 
 @lru_cache(maxsize=None)
@@ -256,9 +257,9 @@ def _perm_back(nd: int, first: int) -> tuple[int, ...]:
     return tuple(range(first)) + tuple(range(first + 1, nd)) + (first,)
 
 
-def _front(a: np.ndarray) -> np.ndarray:
-    """View of ``a`` with its last axis moved to the front."""
-    return a if a.ndim < 2 else a.transpose(_perm_front(a.ndim))
+def _front(a: np.ndarray, keep: int = 0) -> np.ndarray:
+    """View of ``a`` with axis ``-1 - keep`` (the last one by default) moved to the front."""
+    return a if a.ndim - keep < 2 else a.transpose(_perm_front(a.ndim, keep))
 
 
 def _back(a: np.ndarray, first: int = 0) -> np.ndarray:
@@ -573,9 +574,16 @@ class Neighbourhood:
         if params.form != "product":
             raise ValueError("the dense layout supports only NFParams.form 'product'")
         rs2, bs = self._geometry(self_pos.ndim - 2)
-        # per-component pair differences, [j, i, ...] = q_i - q_j, (N_j, N_i) + L
-        d = [_front(self_pos[..., c])[None] - _front(nbr_pos[..., c])[:, None] for c in range(3)]
-        x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - rs2) / bs  # diagonal and inactive: >= 2
+        # pair differences [j, i, ...] = q_i - q_j: few aircraft as one (N_j, N_i) + L + (3,)
+        # array (fewer numpy calls), many per component ((N_j, N_i) + L each: long inner loops);
+        # the same arithmetic either way
+        small = self_pos.size <= _SMALL
+        if small:
+            d3 = _front(self_pos, 1)[None] - _front(nbr_pos, 1)[:, None]
+            x = (np.add.reduce(d3 * d3, -1) - rs2) / bs  # diagonal and inactive: >= 2
+        else:
+            d = [_front(self_pos[..., c])[None] - _front(nbr_pos[..., c])[:, None] for c in range(3)]
+            x = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2] - rs2) / bs
         if x.min() <= 0.0:
             contact = _back(np.minimum.reduce(x, 0) <= 0.0)
         else:
@@ -596,12 +604,17 @@ class Neighbourhood:
             np.multiply.accumulate(bh[:0:-1], 0, out=suf[-2::-1])
         G = _back(pre[-1]).copy()
         wl = pre[:-1] * suf * spd  # (dG_i/dbhat_ij) S'(x_ij) 2 / bs
-        w3 = np.empty((3,) + wl.shape)
-        gG = np.empty((3,) + wl.shape[1:])
-        for c in range(3):  # the three components
-            np.multiply(wl, d[c], out=w3[c])  # (dG_i/dbhat_ij) grad_i bhat_ij
-            np.add.reduce(w3[c], 0, out=gG[c])  # sum over j, in slot order
-        grad_G = _back(gG, 1).copy()  # (3,) + A
+        if small:
+            w3v = wl[..., None] * d3  # (dG_i/dbhat_ij) grad_i bhat_ij
+            gG = _front(np.add.reduce(w3v, 0))  # sum over j, in slot order; (3, N_i) + L
+            w3 = _front(w3v)
+        else:
+            w3 = np.empty((3,) + wl.shape)
+            gG = np.empty((3,) + wl.shape[1:])
+            for c in range(3):  # the three components
+                np.multiply(wl, d[c], out=w3[c])  # (dG_i/dbhat_ij) grad_i bhat_ij
+                np.add.reduce(w3[c], 0, out=gG[c])  # sum over j, in slot order
+        grad_G = _back(gG, 1)  # (3,) + A
         phi, grad, cgp, col = assemble(self_pos, goals, jx, jy, rw, G, grad_G, contact, params)
         return Evaluation(phi, grad, col, G, cgp, w3 if need_pairs else None, x)
 
