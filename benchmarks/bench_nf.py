@@ -8,7 +8,8 @@ against the targets (0.3 ms at N = 5, 20 ms at N = 1000, for the core). A second
 times the batched ``NFPolicy.controls(traffic, scenarios) -> (B, N, 3)`` (and DirectPolicy's)
 on B copies of random_atc at N = 5 (target: 10 ms per call at B = 1024).
 
-Usage: ``python benchmarks/bench_nf.py [--quick] [--seed S] [--sizes 5 100 1000] [--batches 1 64 1024]``
+Usage: ``python benchmarks/bench_nf.py [--quick] [--seed S] [--sizes 5 100 1000] [--batches 1 64 1024]
+[--clock wall|cpu]``
 """
 
 from __future__ import annotations
@@ -78,14 +79,19 @@ def random_traffic(n: int, rng: np.random.Generator, neighbours: float = 4.5) ->
     )
 
 
+#: The clock of :func:`_time`: wall time (``time.perf_counter``) or, with ``--clock cpu``, this
+#: process's CPU time (``time.process_time``: less sensitive to other processes on a shared machine).
+CLOCK = time.perf_counter
+
+
 def _time(fn, reps: int) -> float:
     fn()
     best = math.inf
     for _ in range(3):
-        t0 = time.perf_counter()
+        t0 = CLOCK()
         for _ in range(reps):
             fn()
-        best = min(best, (time.perf_counter() - t0) / reps)
+        best = min(best, (CLOCK() - t0) / reps)
     return best * 1e3
 
 
@@ -128,10 +134,14 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sizes", type=int, nargs="+", default=[5, 100, 1000])
     ap.add_argument("--batches", type=int, nargs="+", default=[1, 64, 1024], help="B of the batched table (N = 5)")
+    ap.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                    help="time per call by wall time or by this process's CPU time (shared machines)")
     args = ap.parse_args(argv)
+    global CLOCK
+    CLOCK = time.perf_counter if args.clock == "wall" else time.process_time
     rng = np.random.default_rng(args.seed)
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"# numpy {np.__version__}, {os.cpu_count()} CPUs, load average {load:.2f}; best of 3 runs")
+    print(f"# numpy {np.__version__}, {os.cpu_count()} CPUs, load average {load:.2f}; best of 3 runs; {args.clock} clock")
     print(f"{'N':>6} {'nbrs/ac':>8} {'potential ms':>13} {'nf_controls ms':>15} {'policy ms':>10} "
           f"{'target ms':>10} {'ok':>4}")
     for n in args.sizes:
