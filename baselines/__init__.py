@@ -3,6 +3,7 @@
 >>> from baselines import NFPolicy, NFOptions, DirectPolicy
 >>> nf = NFPolicy()                                   # the paper's law as written
 >>> nf_fwd = NFPolicy(NFOptions(law="forward"))       # NF_SPEC §9.1 forward-flight variant
+>>> nf_ac = NFPolicy(NFOptions(law="aircraft"))       # the faithful law + the turn-to-descend rule
 """
 
 from .base import Policy, actions_dict
