@@ -47,6 +47,10 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .sim.kernels import DENSE_MAX_N as _DENSE_MAX_N
+from .sim.kernels import horizontal_cpa, horizontal_distance, in_collision
+from .sim.kernels import normalised_separation as _normalised_separation
+
 __all__ = [
     "ConflictResult",
     "SeparationResult",
@@ -67,8 +71,9 @@ BLUESKY_DVS_FLOOR = 1e-6
 #: Default relative floor: a relative speed below ``_REL_FLOOR * zone / lookahead`` moves the
 #: pair by less than ``_REL_FLOOR`` of its zone over the whole lookahead.
 _REL_FLOOR = 1e-7
-#: ``method="auto"`` uses the dense upper-triangle path up to this N, the k-d tree above.
-DENSE_MAX_N = 100
+#: ``method="auto"`` uses the dense upper-triangle path up to this N, the k-d tree above
+#: (the package's one dense/sparse threshold, :data:`nfair_env.sim.kernels.DENSE_MAX_N`).
+DENSE_MAX_N = _DENSE_MAX_N
 
 # Relative slack added to k-d tree query radii, far above the rounding error of the exact
 # tests (a few ulp) and far below anything that would matter for performance.
@@ -239,12 +244,11 @@ def _ro(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _horizontal_distance(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
-    """``np.hypot(dx, dy)``: shared by the LoS test of :func:`detect` and
-    :func:`normalised_separation` so that the two agree bit for bit (``hypot`` rather than
-    ``sqrt(dx^2 + dy^2)``, which differs in the last bit for ~17% of inputs, because the
-    rest of the package computes horizontal distances with ``np.hypot``)."""
-    return np.hypot(dx, dy)
+#: ``np.hypot(dx, dy)`` (:func:`nfair_env.sim.kernels.horizontal_distance`): shared by the LoS
+#: test of :func:`detect`, :func:`normalised_separation` and the simulator, so that they agree
+#: bit for bit (``hypot`` rather than ``sqrt(dx^2 + dy^2)``, which differs in the last bit for
+#: ~17% of inputs).
+_horizontal_distance = horizontal_distance
 
 
 # ----------------------------------------------------------------------------------------
@@ -404,18 +408,8 @@ def detect(
     R_l = R if isinstance(R, float) else R.take(li)
     li = li.take(np.flatnonzero(_horizontal_distance(dx.take(li), dy.take(li)) < R_l))
 
-    dv2 = du * du
-    dv2 += dw * dw
-    np.maximum(dv2, f2, out=dv2)
-    tcpa = dx * du
-    tcpa += dy * dw
-    tcpa /= dv2
-    np.negative(tcpa, out=tcpa)
+    tcpa, dcpa2, dv2 = horizontal_cpa(dx, dy, du, dw, f2)
     del du, dw, dx, dy
-    dcpa2 = tcpa * tcpa
-    dcpa2 *= dv2
-    np.subtract(d2, dcpa2, out=dcpa2)
-    np.abs(dcpa2, out=dcpa2)
     hconf = dcpa2 < R2
     # half-time in the horizontal zone, BlueSky's sqrt(max(0, R^2 - dcpa^2)) / sqrt(|dv|^2)
     dth = np.subtract(R2, dcpa2, out=d2)
@@ -472,10 +466,8 @@ def collisions(pos: np.ndarray, radius: float | np.ndarray) -> np.ndarray:
     i, j = _tree_pairs(pos, 2.0 * rmax * (1.0 + _RADIUS_SLACK))
     d = pos.take(j, axis=0)
     d -= pos.take(i, axis=0)
-    # hypot of hypot, as the rest of the package computes 3D distances
-    dist = np.hypot(_horizontal_distance(d[:, 0], d[:, 1]), d[:, 2])
     rr = 2.0 * rad if isinstance(rad, float) else rad.take(i) + rad.take(j)
-    k = np.flatnonzero(dist < rr)
+    k = np.flatnonzero(in_collision(_horizontal_distance(d[:, 0], d[:, 1]), d[:, 2], rr))
     out, _ = _sorted_pairs(i.take(k), j.take(k), n, presorted=False)
     return out
 
@@ -505,7 +497,7 @@ def normalised_separation(
     dx = b[..., 0] - a[..., 0]
     dy = b[..., 1] - a[..., 1]
     dz = b[..., 2] - a[..., 2]
-    return np.maximum(_horizontal_distance(dx, dy) / sh, np.abs(dz) / sv)
+    return _normalised_separation(_horizontal_distance(dx, dy), dz, sh, sv)
 
 
 def pair_separation(

@@ -47,6 +47,8 @@ from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
+
+from .sim.kernels import horizontal_distance, in_los, normalised_separation, pair_zone
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
@@ -143,8 +145,8 @@ def los_flags(pos: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray, active: np.
     for a in range(0, m, rows):  # bounded: ceil(m / rows) chunks
         b = min(m, a + rows)
         d = p[None, :, :] - p[a:b, None, :]
-        dh = np.hypot(d[..., 0], d[..., 1])
-        los = (dh < np.maximum(sh[a:b, None], sh[None, :])) & (np.abs(d[..., 2]) < np.maximum(sv[a:b, None], sv[None, :]))
+        los = in_los(normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2],
+                                           pair_zone(sh[a:b, None], sh[None, :]), pair_zone(sv[a:b, None], sv[None, :])))
         los &= np.arange(a, b)[:, None] < np.arange(m)[None, :]  # i < j, each pair once
         pairs += int(np.count_nonzero(los))
         flags[act[a:b]] |= los.any(axis=1)
@@ -672,15 +674,16 @@ def _episode_los_points(pos: np.ndarray, active: np.ndarray, sep_h: np.ndarray, 
     if n < 2:
         return np.zeros((0, 2), int)
     iu, ju = np.triu_indices(n, 1)
-    shp = np.maximum(sep_h[iu], sep_h[ju])
-    svp = np.maximum(sep_v[iu], sep_v[ju])
+    shp = pair_zone(sep_h[iu], sep_h[ju])
+    svp = pair_zone(sep_v[iu], sep_v[ju])
     rows = max(1, _LOS_CHUNK_PAIRS // iu.size)
     hits = []
     for a in range(0, tt, rows):  # bounded: ceil(T / rows) chunks
         p = pos[a:a + rows]
         act = active[a:a + rows]
         d = p[:, ju] - p[:, iu]
-        los = (np.hypot(d[..., 0], d[..., 1]) < shp) & (np.abs(d[..., 2]) < svp) & act[:, iu] & act[:, ju]
+        los = in_los(normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], shp, svp))
+        los &= act[:, iu] & act[:, ju]
         r, k = np.nonzero(los)
         if r.size:
             hits.append(np.stack([np.concatenate([r, r]) + a, np.concatenate([iu[k], ju[k]])], axis=-1))

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from ..sim.kernels import horizontal_distance, normalised_separation
 from .base import Scenario, Workspace
 from .builder import build_scenario
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM, frame_defaults
@@ -15,8 +16,8 @@ MAX_TRIES = 200
 
 
 def _normalised_sep(a: np.ndarray, b: np.ndarray, sh: float, sv: float) -> np.ndarray:
-    dh = np.hypot(a[..., 0] - b[..., 0], a[..., 1] - b[..., 1])
-    return np.maximum(dh / sh, np.abs(a[..., 2] - b[..., 2]) / sv)
+    d = b - a
+    return normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], sh, sv)
 
 
 def _has_conflict_ahead(start: np.ndarray, goal: np.ndarray, speed: float, sh: float, sv: float) -> bool:

@@ -4,12 +4,25 @@ See ARCHITECTURE §6: every public API (the PettingZoo env, ``nfair_env.vector_e
 VecEnv) is a view of :class:`Simulator`.
 
 Modules: :mod:`.state` (the batched records), :mod:`.kernels` (pairwise formulas, written
-once), :mod:`.batch` (the Simulator and its step), :mod:`.view` (per-copy read-only views).
+once; imported by the scenario families too, so this package imports its other modules
+lazily), :mod:`.batch` (the Simulator and its step), :mod:`.view` (per-copy read-only views),
+:mod:`.scratch` (reusable work arrays).
 """
 
-from .batch import AUTORESET_MODES, OUTCOME_NAMES, Simulator, StepOutput
-from .state import BatchLimits, ScenarioBatch, Traffic
-from .view import CopyView
+from __future__ import annotations
 
-__all__ = ["AUTORESET_MODES", "BatchLimits", "CopyView", "OUTCOME_NAMES", "ScenarioBatch", "Simulator",
-           "StepOutput", "Traffic"]
+import importlib
+from typing import Any
+
+_EXPORTS = {
+    "AUTORESET_MODES": ".batch", "OUTCOME_NAMES": ".batch", "Simulator": ".batch", "StepOutput": ".batch",
+    "BatchLimits": ".state", "ScenarioBatch": ".state", "Traffic": ".state", "CopyView": ".view",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
