@@ -170,17 +170,20 @@ class NfairParallelEnv(ParallelEnv):
         if stacked.shape != (len(live), 3):
             bad = next(a for a in live if np.shape(actions[a]) != (3,))
             raise ValueError(f"action of {bad} must have shape (3,), got {np.shape(actions[bad])}")
-        if not np.isfinite(stacked).all():
+        if np.count_nonzero(np.isfinite(stacked)) != stacked.size:
             bad = next(a for a in live if not np.all(np.isfinite(np.asarray(actions[a], dtype=float))))
             raise ValueError(f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
-        arr[0, idx] = stacked
+        if len(idx) == self.n_slots:
+            arr[0] = stacked
+        else:
+            arr[0, idx] = stacked
         out = self.sim._step(arr)
         obs, rew = out.obs[0], out.rewards[0].tolist()
         term, trunc = out.terminated[0], out.truncated[0]
-        ended = term | trunc
         observations = {a: obs[i] for a, i in zip(live, idx)}
         rewards = {a: rew[i] for a, i in zip(live, idx)}
-        if ended.any():
+        if np.count_nonzero(out.outcome):
+            ended = term | trunc
             tl, rl = term.tolist(), trunc.tolist()
             terminations = {a: tl[i] for a, i in zip(live, idx)}
             truncations = {a: rl[i] for a, i in zip(live, idx)}

@@ -108,6 +108,8 @@ def build_observations(
     pair_sh: np.ndarray | None = None,
     pair_sv: np.ndarray | None = None,
     scratch: Scratch | None = None,
+    pos_xy: np.ndarray | None = None,
+    goal_xy: np.ndarray | None = None,
 ) -> np.ndarray:
     """Observations of every slot of B copies, (B, N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
 
@@ -127,18 +129,27 @@ def build_observations(
             separation; as the simulator's proximity test left them (dense path only).
         pair_sh, pair_sv: optional (B, N, N) pair zones (computed from sep_h/sep_v if absent).
         scratch: optional :class:`~nfair_env.sim.scratch.Scratch` for the work arrays.
+        pos_xy, goal_xy: optional (B, N) complex views ``x + iy`` of pos and goal.
     """
     b, n = pos.shape[:2]
-    pos = np.ascontiguousarray(pos, dtype=np.float64)
-    goal = np.ascontiguousarray(goal, dtype=np.float64)
+    if pos_xy is None or goal_xy is None:
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        goal = np.ascontiguousarray(goal, dtype=np.float64)
+        pos_xy = pos[..., :2].view(np.complex128)[..., 0]
+        goal_xy = goal[..., :2].view(np.complex128)[..., 0]
     w = scratch if scratch is not None else Scratch()
     dim = OWN_DIM + k * NEIGHBOUR_DIM
     out = w.get("obs", (b, n, dim))
-    c, s = np.cos(heading), np.sin(heading)
-    rot = c - 1j * s  # exp(-i phi): world -> heading frame
+    rot = np.empty(heading.shape, np.complex128)  # exp(-i phi): world -> heading frame
+    c = rot.real
+    np.cos(heading, out=c)
+    s = np.sin(heading)
+    np.negative(s, out=rot.imag)
     inv = (1.0 / goal_scale)[:, None]
-    pxy = pos[..., :2].view(np.complex128)[..., 0]
-    gxy = (goal[..., :2].view(np.complex128)[..., 0] - pxy) * (rot * inv)
+    pxy = pos_xy
+    gxy = goal_xy - pxy
+    gxy *= rot
+    gxy *= inv
     out[..., 0:2].view(np.complex128)[..., 0] = gxy
     gz = (goal[..., 2] - pos[..., 2]) * (v_scale[:, None] * inv)
     out[..., 2] = gz
@@ -153,7 +164,7 @@ def build_observations(
     out[..., 8:13] = static_own
     if k > 0 and n > 1:
         if n <= DENSE_MAX_N:
-            _dense_neighbours(out, pxy, pos[..., 2], u * (c + 1j * s), w_, rot, active, inv_ud, sep_h, sep_v,
+            _dense_neighbours(out, pxy, pos[..., 2], np.conjugate(rot) * u, w_, rot, active, inv_ud, sep_h, sep_v,
                               v_scale, sensing_radius, k, geometry, pair_sh, pair_sv, w)
         else:
             for bb in range(b):  # per copy: one spatial index each
@@ -211,7 +222,7 @@ def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, 
     t = np.multiply(rzs, rzs, out=w.get("o_t", shape))
     d2 += t
     ok = np.less_equal(d2, (radius * radius)[:, None, None], out=w.get("o_ok", shape, bool))
-    if not active.all():
+    if np.count_nonzero(active) != active.size:
         ok &= active[:, None, :]
         ok &= active[:, :, None]
     ok &= _not_self(n)
@@ -219,7 +230,7 @@ def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, 
     key = w.get("o_key", shape)
     key.fill(np.inf)
     np.copyto(key, d2, where=ok)
-    order = np.argsort(key, axis=2)
+    order = np.argsort(key, axis=2, kind="stable")  # ties keep slot order
     if kk < n:
         order = order[:, :, :kk]  # nearest first
     gshape = (b, n, kk)
@@ -230,28 +241,38 @@ def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, 
     rot_k = rot[..., None]
     gc = w.get("o_gc", gshape, np.complex128)
     gr = w.get("o_gr", gshape)
-    np.take(rxy.ravel(), flat, out=gc)
+    gc = _gather(rxy, flat, gc)
     gc *= rot_k * inv_r
     f[..., 0:2].view(np.complex128)[..., 0] = gc
-    np.take(rzs.ravel(), flat, out=gr)
+    gr = _gather(rzs, flat, gr)
     gr *= inv_r
     f[..., 2] = gr
     iu = inv_ud[..., None]
-    np.take(vxy.ravel(), jflat, out=gc)
+    gc = _gather(vxy, jflat, gc)
     gc -= vxy[..., None]
     gc *= rot_k * iu
     f[..., 3:5].view(np.complex128)[..., 0] = gc
-    np.take(vz.ravel(), jflat, out=gr)
+    gr = _gather(vz, jflat, gr)
     gr -= vz[..., None]
     gr *= iu
     f[..., 5] = gr
-    np.take(sn.ravel(), flat, out=gr)
-    f[..., 6] = gr
-    present = np.take(ok.ravel(), flat, out=w.get("o_present", gshape, bool))
+    f[..., 6] = _gather(sn, flat, gr)
+    present = _gather(ok, flat, w.get("o_present", gshape, bool))
     f[..., 7] = present
-    if not present.all():
+    if np.count_nonzero(present) != present.size:
         f *= present[..., None]
     out[..., OWN_DIM + kk * NEIGHBOUR_DIM :] = 0.0
+
+
+#: Below this many gathered entries, fancy indexing (a fresh array) is cheaper than ``take(out=)``.
+_SMALL_GATHER = 4096
+
+
+def _gather(src: np.ndarray, idx: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``src.ravel()[idx]``, written into ``out`` for large gathers (no fresh pages per step)."""
+    if idx.size < _SMALL_GATHER:
+        return src.ravel()[idx]
+    return np.take(src.ravel(), idx, out=out)
 
 
 @functools.lru_cache(maxsize=64)

@@ -58,8 +58,8 @@ class RewardAccumulator:
         self.terms[..., TERM_INDEX[name]] += values
 
     def total(self) -> np.ndarray:
-        """(B, N) weighted sum (an explicit sum over the terms: bit-identical for any B)."""
-        return (self.terms * self.weight_vec).sum(axis=-1)
+        """(B, N) weighted sum (einsum's own loop, no BLAS: the same bits for any B)."""
+        return np.einsum("bnk,k->bn", self.terms, self.weight_vec)
 
     def breakdown(self, b: int, slot: int) -> dict[str, float]:
         """Unweighted terms of one slot of copy ``b`` (for infos)."""

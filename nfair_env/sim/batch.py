@@ -85,6 +85,19 @@ class StepOutput:
     episode_metrics: dict[int, EpisodeMetrics]
 
 
+def _cnz(x: np.ndarray) -> int:
+    """Number of True entries (``count_nonzero`` without an axis: much cheaper than ``any``/``all`` on small arrays)."""
+    return np.count_nonzero(x)
+
+
+def _expi(angle: np.ndarray) -> np.ndarray:
+    """``exp(i angle)`` as a complex array, from cos and sin (cheaper than complex-scalar arithmetic)."""
+    e = np.empty(angle.shape, np.complex128)
+    e.real = np.cos(angle)
+    e.imag = np.sin(angle)
+    return e
+
+
 def _norm3(v: np.ndarray) -> np.ndarray:
     """(...,) Euclidean norm of (..., 3) vectors (one formula for every distance-to-goal)."""
     x, y, z = v[..., 0], v[..., 1], v[..., 2]
@@ -349,11 +362,11 @@ class Simulator:
         rel = self._rel
         self._rel = None
         return build_observations(
-            tr.pos, tr.heading, tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, self._static_own,
+            tr.pos, tr.heading, None if self.dense else tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, self._static_own,
             sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
             self.config.n_neighbours, float(self.config.obs_clip), geometry=rel,
             pair_sh=self._pair_sh if self.dense else None, pair_sv=self._pair_sv if self.dense else None,
-            scratch=self._scratch,
+            scratch=self._scratch, pos_xy=self._pxy, goal_xy=self._gxy,
         )
 
     # ------------------------------------------------------------------ step
@@ -375,27 +388,30 @@ class Simulator:
         a = np.asarray(actions, dtype=np.float64)
         if a.shape != (self.num_envs, self.n_aircraft, 3):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.n_aircraft}, 3), got {a.shape}")
-        if not np.isfinite(a).all():
+        if _cnz(np.isfinite(a)) != a.size:
             raise ValueError("actions must be finite (no NaN or inf)")
         return self._step(a)
 
     def _step(self, a: np.ndarray) -> StepOutput:
         reset_now = self._pending_reset.copy()
         stepping = None
-        if reset_now.any():
+        if _cnz(reset_now):
             idx = np.flatnonzero(reset_now)
             self.reset(copies=idx)
             stepping = ~reset_now
         was_active, terminated, truncated, outcome = self._advance(a, stepping)
         rewards = self.rewards.total()
         rewards *= was_active
-        over = (terminated | truncated).any(axis=1) & ~self.traffic.active.any(axis=1)
         finished: dict[int, EpisodeMetrics] = {}
-        for b in np.flatnonzero(over).tolist():  # only the copies that end now
-            finished[b] = self.last_episode_metrics[b] = self.metrics.finish(b)
+        if _cnz(outcome):
+            over = np.logical_or.reduce(outcome > 0, axis=1) & ~np.logical_or.reduce(self.traffic.active, axis=1)
+            for b in np.flatnonzero(over).tolist():  # only the copies that end now
+                finished[b] = self.last_episode_metrics[b] = self.metrics.finish(b)
+        else:
+            over = np.zeros(self.num_envs, bool)
         obs = self.observe()
         final_obs = None
-        if over.any():
+        if finished:
             if self.autoreset_mode == "next_step":
                 self._pending_reset |= over
             elif self.autoreset_mode == "same_step":
@@ -416,7 +432,7 @@ class Simulator:
         tr, sb, mt = self.traffic, self.scenarios, self.metrics
         fly = tr.active.copy() if stepping is None else tr.active & stepping[:, None]
         was_active = fly.copy()
-        all_active = bool(fly.all())
+        all_active = _cnz(fly) == fly.size
         b_, n = fly.shape
         dt = sb.dt
         # ---- action map (nfair_env.dynamics.actions_to_controls, on the packed (B, N, 3) array)
@@ -431,7 +447,8 @@ class Simulator:
         # ---- what the held controls fix for the whole step
         dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
         effort = np.einsum("bnk,bnk->bn", dev, self._effort_w)
-        viol = np.logical_or.reduce((phys < self._lim_lo) | (phys > self._lim_hi), axis=2)
+        viol = (phys < self._lim_lo) | (phys > self._lim_hi)
+        viol = np.logical_or.reduce(viol, axis=2) if _cnz(viol) else None  # None: no limit broken
         aw = np.abs(w)
         dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrands
         rates = np.empty((b_, n, 6))  # per substep flown: path, time, level time, effort (3)
@@ -458,7 +475,7 @@ class Simulator:
             # model (1), exact: the chord of the arc along the mid-step heading (dynamics.step_dynamics)
             mid = tr.heading + half
             if all_active:
-                pxy += chord * (np.cos(mid) + 1j * np.sin(mid))
+                pxy += _expi(mid) * chord
                 pz += dz
                 mid += half
                 mid += np.pi
@@ -468,10 +485,10 @@ class Simulator:
                 tr.time += dt
             else:
                 alive = np.logical_or.reduce(fly, axis=1)
-                if not alive.any():
+                if not _cnz(alive):
                     break
                 ffly = fly.astype(np.float64)
-                pxy += (chord * ffly) * (np.cos(mid) + 1j * np.sin(mid))
+                pxy += _expi(mid) * (chord * ffly)
                 pz += dz * ffly
                 tr.heading = np.where(fly, (mid + half + np.pi) % (2.0 * np.pi) - np.pi, tr.heading)
                 n_alive += alive
@@ -488,13 +505,13 @@ class Simulator:
                 terms[..., _LOS] += los_any
             # ---- terminations
             near = d_now <= self._arr_r
-            if near.any():
+            if _cnz(near):
                 herr = np.abs((tr.heading - tr.goal_heading + np.pi) % (2.0 * np.pi) - np.pi)
                 arrived = near & (herr <= self._head_tol) & fly
             else:
                 arrived = None
             out = self._outside()
-            left = (out & fly) if out.any() else None
+            left = (out & fly) if _cnz(out) else None
             if collided is not None:
                 mt.collisions += n_coll
                 if arrived is not None:
@@ -522,7 +539,7 @@ class Simulator:
                     outcome[left] = LEFT_WORKSPACE
                     terms[..., _LEFT] += left
                     mt.left |= left
-                if ended.any():
+                if _cnz(ended):
                     if all_active:  # from now on, count the substeps flown per slot
                         n_fly = np.full((b_, n), float(k_done))
                         all_active = False
@@ -542,10 +559,7 @@ class Simulator:
         terms[..., _TIME] = n_fly
         np.multiply(effort, n_fly, out=terms[..., _EFFORT])
         mt.motion += rates * (n_fly[..., None] if isinstance(n_fly, np.ndarray) else n_fly)
-        if all_active and stepping is None:
-            if viol.any():
-                mt.limit_violations += np.add.reduce(viol, axis=1) * n_alive
-        else:
+        if viol is not None:
             mt.limit_violations += np.add.reduce(viol & was_active, axis=1) * n_alive
         mt.steps += n_alive
         mt.time[:] = tr.time
@@ -557,11 +571,11 @@ class Simulator:
             tr.age += stepping[:, None]
         terminated = was_active & ~fly
         over = tr.steps >= sb.max_steps
-        if over.any():
+        if _cnz(over):
             over &= np.logical_or.reduce(fly, axis=1)
             if stepping is not None:
                 over &= stepping
-        if over.any():
+        if _cnz(over):
             truncated = fly & over[:, None]
             outcome[truncated] = TRUNCATED
             tr.active = tr.active & ~truncated
@@ -597,7 +611,7 @@ class Simulator:
             np.copyto(sm, s, where=ok)
         self._rel = (rxy, rz, dh, s)
         smin = np.minimum.reduce(sm.reshape(b, -1), axis=1)
-        if (smin < 1.0).any():
+        if _cnz(smin < 1.0):
             los = in_los(sm)
             self.metrics.add_separation_dense(smin, los, dt)
             los_any = np.logical_or.reduce(los, axis=2)
@@ -608,7 +622,7 @@ class Simulator:
             return None, None, None  # a collision would be a LoS: none this substep
         coll = in_collision(dh, rz, self._pair_contact)
         coll &= self._not_self if ok is None else ok
-        if not coll.any():
+        if not _cnz(coll):
             return los_any, None, None
         n_coll_b = np.add.reduce(coll.reshape(b, -1), axis=1) // 2
         return los_any, np.logical_or.reduce(coll, axis=2), n_coll_b
