@@ -8,12 +8,15 @@ Rows (N aircraft per copy, E env copies, one VecEnv slot per aircraft):
 * ``NfairVecEnv.step + NF residual hook``: plus the NF controller's action every step;
 * ``PPO learn``: SB3 PPO (64x64, n_steps 128, 5 epochs, batch 512) on the adapter, learning included;
 * ``PPO residual-NF learn``: the same as a residual on the NF controller;
-* ``SAC learn`` (not with ``--quick``): SB3 SAC (64x64, 4 gradient steps per env step).
+* ``SAC learn`` (not with ``--quick``): SB3 SAC (64x64, 4 gradient steps per env step);
+* ``PPO learn on a zero-cost VecEnv``: the same PPO on a VecEnv of the same shapes whose step
+  costs nothing (zeros, no episode ends): the ceiling SB3 itself allows. The PPO rows are
+  also given as a fraction of it.
 
 Outside reference (not measured here, SuperSuit is not installed): the issue quotes ~6.8k
 agent-steps/s for the SuperSuit ``pettingzoo_env_to_vec_env_v1`` route on this machine class.
 
-    python benchmarks/bench_training.py [--quick] [--n-aircraft 5] [--n-envs 8] [--substeps 10]
+    python benchmarks/bench_training.py [--quick] [--n-aircraft 5] [--n-envs 8] [--substeps 1]
 """
 
 from __future__ import annotations
@@ -31,6 +34,47 @@ sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
 import nfair_env  # noqa: E402
 from training.train import default_algo_kwargs, default_policy_kwargs, make_training_env  # noqa: E402
 from training.vec_env import NfairVecEnv  # noqa: E402
+
+
+class ZeroCostVecEnv:
+    """A VecEnv of given spaces and size whose step returns zeros at no cost (the SB3 ceiling)."""
+
+    def __new__(cls, num_envs, observation_space, action_space):
+        from stable_baselines3.common.vec_env import VecEnv
+
+        class _Zero(VecEnv):
+            def __init__(self):
+                super().__init__(num_envs, observation_space, action_space)
+                self._obs = np.zeros((num_envs,) + observation_space.shape, np.float32)
+                self._rew = np.zeros(num_envs, np.float32)
+                self._done = np.zeros(num_envs, bool)
+
+            def reset(self):
+                return self._obs.copy()
+
+            def step_async(self, actions):
+                pass
+
+            def step_wait(self):
+                return self._obs.copy(), self._rew.copy(), self._done.copy(), [
+                    {"TimeLimit.truncated": False} for _ in range(self.num_envs)]
+
+            def close(self):
+                pass
+
+            def get_attr(self, attr_name, indices=None):
+                return [None] * self.num_envs
+
+            def set_attr(self, attr_name, value, indices=None):
+                pass
+
+            def env_method(self, method_name, *args, indices=None, **kwargs):
+                return [None] * self.num_envs
+
+            def env_is_wrapped(self, wrapper_class, indices=None):
+                return [False] * self.num_envs
+
+        return _Zero()
 
 
 def best_of(fn, repeats):
@@ -98,7 +142,7 @@ def main(argv=None) -> None:
     ap.add_argument("--scenario", default="random_atc")
     ap.add_argument("--n-aircraft", type=int, default=5)
     ap.add_argument("--n-envs", type=int, default=8)
-    ap.add_argument("--substeps", type=int, default=10)
+    ap.add_argument("--substeps", type=int, default=1)
     args = ap.parse_args(argv)
 
     import torch
@@ -134,6 +178,15 @@ def main(argv=None) -> None:
         r, s = bench_learn("ppo", make_training_env(args.scenario, E, kw, residual=True, reference="nf"),
                            learn_ts, residual=True)
         rows.append((f"PPO residual-NF learn ({learn_ts} steps)", r, s))
+    base = NfairVecEnv(args.scenario, n_envs=E, env_kwargs=kw)
+    ceiling, s = bench_learn("ppo", ZeroCostVecEnv(base.num_envs, base.observation_space, base.action_space),
+                             learn_ts)
+    rows.append(("PPO learn, zero-cost VecEnv (ceiling)", ceiling, s))
+    if have_nf:
+        res_space = make_training_env(args.scenario, E, kw, residual=True, reference="nf").observation_space
+        ceiling_r, s = bench_learn("ppo", ZeroCostVecEnv(base.num_envs, res_space, base.action_space), learn_ts,
+                                   residual=True)
+        rows.append(("PPO residual learn, zero-cost VecEnv (ceiling)", ceiling_r, s))
     if not args.quick:
         sac_ts = E * N * 300
         r, s = bench_learn("sac", NfairVecEnv(args.scenario, n_envs=E, env_kwargs=kw), sac_ts)
@@ -147,6 +200,12 @@ def main(argv=None) -> None:
     for name, rate, sec in rows:
         print(f"{name:<{w}}{rate:>15,.0f}{sec * 1e3:>15.2f}")
     print(f"{'SuperSuit route (outside reference, quoted)':<{w}}{'~6,800':>15}{'':>15}")
+    ppo = next(r for r in rows if r[0].startswith("PPO learn ("))[1]
+    print(f"\nPPO on NfairVecEnv / ceiling: {ppo / ceiling:.2f}")
+    res = [r for r in rows if r[0].startswith("PPO residual-NF learn")]
+    if res:
+        print(f"PPO residual-NF on NfairVecEnv / plain-PPO ceiling: {res[0][1] / ceiling:.2f} "
+              f"(/ residual-shaped ceiling: {res[0][1] / ceiling_r:.2f})")
 
 
 if __name__ == "__main__":
