@@ -153,7 +153,7 @@ def build_observations(
     out[..., 0:2].view(np.complex128)[..., 0] = gxy
     gz = (goal[..., 2] - pos[..., 2]) * (v_scale[:, None] * inv)
     out[..., 2] = gz
-    out[..., 3] = np.sqrt(gxy.real * gxy.real + gxy.imag * gxy.imag + gz * gz)
+    np.hypot(np.abs(gxy), gz, out=out[..., 3])
     dh = goal_heading - heading
     out[..., 4] = np.sin(dh)
     out[..., 5] = np.cos(dh)
@@ -218,10 +218,8 @@ def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, 
     shape = (b, n, n)
     vs = v_scale[:, None, None]
     rzs = np.multiply(rz, vs, out=w.get("o_rzs", shape))
-    d2 = np.multiply(dh, dh, out=w.get("o_d2", shape))
-    t = np.multiply(rzs, rzs, out=w.get("o_t", shape))
-    d2 += t
-    ok = np.less_equal(d2, (radius * radius)[:, None, None], out=w.get("o_ok", shape, bool))
+    d2 = np.hypot(dh, rzs, out=w.get("o_d2", shape))  # distance with the vertical scaled by S_h / S_v
+    ok = np.less_equal(d2, radius[:, None, None], out=w.get("o_ok", shape, bool))
     if np.count_nonzero(active) != active.size:
         ok &= active[:, None, :]
         ok &= active[:, :, None]

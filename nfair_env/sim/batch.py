@@ -184,7 +184,7 @@ class Simulator:
         self._hist: list[dict[str, list]] = [{k: [] for k in _HISTORY_KEYS} for _ in range(b)]
         # per-copy constants derived from the scenarios (filled by _install)
         self._inv_step = np.ones((b, n))
-        self._level_tol = np.zeros((b, 1))
+        self._level_tol = np.zeros((b, n))
         self._static_own = np.zeros((b, n, 5))
         self._v_scale = np.ones(b)
         self._goal_scale = np.ones(b)
@@ -210,13 +210,15 @@ class Simulator:
         self._pz = self.traffic.pos[..., 2]
         self._gxy = self.traffic.goal[..., :2].view(np.complex128)[..., 0]
         self._gz = self.traffic.goal[..., 2]
-        self._arr_r = np.zeros((b, 1))
-        self._head_tol = np.zeros((b, 1))
-        self._ws_cxy = np.zeros((b, 1), np.complex128)
-        self._ws_cz = np.zeros((b, 1))
-        self._ws_r = np.ones((b, 1))
-        self._ws_zlo = np.full((b, 1), -np.inf)
-        self._ws_zhi = np.full((b, 1), np.inf)
+        # per-copy constants broadcast to (B, N): same-shape operands take numpy's fast path
+        self._arr_r = np.zeros((b, n))
+        self._head_tol = np.zeros((b, n))
+        self._ws_cxy = np.zeros((b, n), np.complex128)
+        self._ws_cz = np.zeros((b, n))
+        self._ws_r = np.ones((b, n))
+        self._ws_zlo = np.full((b, n), -np.inf)
+        self._ws_zhi = np.full((b, n), np.inf)
+        self._ones = np.ones((b, n))
         self._ws_all_sphere = True
         self._ws_all_cylinder = False
 
@@ -458,7 +460,7 @@ class Simulator:
         np.multiply(aw <= self._level_tol, dt, out=rates[..., 2])
         np.multiply(dev, dt, out=rates[..., 3:6])
         half = om * (0.5 * dt)
-        sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
+        sinc = np.divide(np.sin(half), half, out=self._ones.copy(), where=half != 0.0)
         chord = u * dt
         chord *= sinc
         dz = w * dt
