@@ -30,8 +30,13 @@ def parallel_env(
         render_mode: None, "rgb_array" or "human".
         config: an :class:`EnvConfig`; or give its fields as keyword arguments.
         kwargs: EnvConfig fields (substeps, n_neighbours, ...) and scenario options
-            (e.g. ``n_aircraft`` for "circle"/"random").
+            (e.g. ``n_aircraft`` for "circle"/"random"). ``max_cycles`` (PettingZoo's name
+            for the step limit) is accepted as an alias of ``max_steps``.
     """
+    if "max_cycles" in kwargs:
+        if "max_steps" in kwargs:
+            raise ValueError("give either max_cycles or max_steps (the same limit), not both")
+        kwargs["max_steps"] = kwargs.pop("max_cycles")
     cfg_kw = {k: kwargs.pop(k) for k in list(kwargs) if k in _CONFIG_FIELDS}
     if config is not None and cfg_kw:
         raise ValueError(f"give either config or its fields {sorted(cfg_kw)}, not both")

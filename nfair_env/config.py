@@ -51,6 +51,15 @@ class EnvConfig:
         record_history: keep every substep's positions and controls (needed by
             :func:`nfair_env.render.plot_episode`; on by default when a render mode is set).
         obs_clip: observations are clipped to [-obs_clip, obs_clip] (the Box bounds).
+        strict_actions: if True, ``step`` requires exactly one action per live agent and
+            rejects actions for finished agents (nfair 0.1 behaviour); if False (the
+            default) actions for finished agents are ignored, as TorchRL, RLlib and AgileRL
+            send them.
+        keep_finished_agents: if True, a finished aircraft stays in ``env.agents`` until the
+            whole episode ends (for libraries that need a fixed agent count, e.g. AgileRL):
+            it is frozen where it ended, its observation is the one of its last step, its
+            reward is 0, its termination/truncation flag stays True, and its info carries
+            ``active=False``. ``env.agents`` empties when every aircraft has ended.
     """
 
     substeps: int = 1
@@ -61,6 +70,8 @@ class EnvConfig:
     render_size: tuple[int, int] = (480, 640)
     record_history: bool = False
     obs_clip: float = 10.0
+    strict_actions: bool = False
+    keep_finished_agents: bool = False
 
     def __post_init__(self) -> None:
         if not isinstance(self.substeps, int) or self.substeps < 1:
@@ -84,6 +95,9 @@ class EnvConfig:
 
         if not (math.isfinite(self.obs_clip) and self.obs_clip > 0):
             raise ValueError(f"obs_clip must be finite and > 0, got {self.obs_clip!r}")
+        for name in ("strict_actions", "keep_finished_agents"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"{name} must be True or False, got {getattr(self, name)!r}")
 
     @property
     def weights(self) -> dict[str, float]:

@@ -13,6 +13,7 @@ from pettingzoo import ParallelEnv
 
 from .config import EnvConfig
 from .dynamics import actions_to_controls, limit_violations, step_dynamics, wrap_angle
+from .global_state import global_state, state_space
 from .metrics import SEPARATION_CAP, EpisodeMetrics, MetricsAccumulator
 from .observations import build_observations, observation_size
 from .rewards import RewardAccumulator
@@ -37,8 +38,20 @@ class NfairParallelEnv(ParallelEnv):
     **Action space** (per agent): ``Box(-1, 1, (3,), float32)``, mapped onto the feasible
     controls by :func:`nfair_env.dynamics.actions_to_controls` (a0 -> u through u_d at 0,
     a1 -> flight-path angle, level at 0, a2 -> omega / omega_max). Finite values outside
-    the box are clipped to it. Wrong keys, unknown or finished agents, wrong shapes, NaN
-    or inf raise ``ValueError``.
+    the box are clipped to it. ``step`` needs an action for every flying agent; entries
+    for agents that have already finished are **ignored** (their values are not looked
+    at), as TorchRL, RLlib and AgileRL send actions for every possible agent. Unknown
+    agent names, a missing flying agent, wrong shapes, NaN or inf raise ``ValueError``.
+    ``EnvConfig(strict_actions=True)`` also rejects entries for finished agents (the
+    dict keys must be exactly ``env.agents``).
+
+    **Fixed agent count** (``EnvConfig(keep_finished_agents=True)``): finished aircraft
+    stay in ``env.agents`` until every aircraft has ended; each is frozen where it ended,
+    gets the observation of its last step, reward 0, its termination/truncation flag
+    stays True, and ``infos[agent]["active"]`` is False (True while it flies).
+
+    **Global state** (for centralised critics): :meth:`state` and :attr:`state_space`,
+    ``(N * 13,)`` float32, layout and normalisation in :mod:`nfair_env.global_state`.
 
     **Observation space** (per agent): ``Box(-obs_clip, obs_clip, (13 + 8K,), float32)``;
     layout in :mod:`nfair_env.observations` (own state relative to the goal in the heading
@@ -90,10 +103,12 @@ class NfairParallelEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         k = self.config.n_neighbours
         clip = float(self.config.obs_clip)
-        self._obs_space = spaces.Box(-clip, clip, (observation_size(k),), np.float32)
-        self._act_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
-        self.action_spaces = {a: self._act_space for a in self.possible_agents}
+        # One space instance per agent, so seeding one agent's space does not seed another's.
+        self.observation_spaces = {
+            a: spaces.Box(-clip, clip, (observation_size(k),), np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
+        self.state_space = state_space(n)
         self._record = self.config.record_history or render_mode is not None
         self.agents: list[str] = []
         self._state: TrafficState | None = None
@@ -140,6 +155,19 @@ class NfairParallelEnv(ParallelEnv):
         if self._state is None:
             raise RuntimeError("call reset() before using the environment")
 
+    def state(self) -> np.ndarray:
+        """Global state ``(N * 13,)`` float32 for centralised critics (see :mod:`nfair_env.global_state`)."""
+        self._require_reset()
+        st, sc = self._state, self.scenario
+        ws = sc.workspace
+        cyl = ws.shape == "cylinder"
+        return global_state(
+            st.pos[None], st.heading[None], st.u[None], st.w[None], st.goal[None], st.goal_heading[None],
+            st.active[None], sc.limits.u_desired[None], np.asarray(ws.center, float)[None],
+            np.array([ws.radius], float), np.array([not cyl]), np.array([ws.z_min if cyl else -np.inf]),
+            np.array([ws.z_max if cyl else np.inf]),
+        )[0]
+
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
         if seed is not None or not self._seeded:
@@ -165,7 +193,12 @@ class NfairParallelEnv(ParallelEnv):
             self._hist = {k: [] for k in ("t", "pos", "heading", "u", "w", "omega", "active")}
             self._record_row()
         obs = self._observe()
-        return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
+        # keep_finished_agents: how each slot ended (sticky flags) and its last observation.
+        self._ended_term = np.zeros(n, bool)
+        self._ended_trunc = np.zeros(n, bool)
+        self._frozen_obs = obs.copy()
+        infos = {a: {"active": True} if self.config.keep_finished_agents else {} for a in self.agents}
+        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
 
     def _setup_constants(self, sc: Scenario) -> None:
         lim = sc.limits
@@ -199,9 +232,13 @@ class NfairParallelEnv(ParallelEnv):
             raise RuntimeError("the episode is over (env.agents is empty): call reset()")
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        live = self.agents
-        if len(actions) != len(live) or any(a not in actions for a in live):
-            raise ValueError(self._key_error(actions, live))
+        listed = self.agents
+        live = [self.possible_agents[i] for i in np.flatnonzero(self._state.active)]  # flying agents
+        if self.config.strict_actions:
+            if len(actions) != len(listed) or any(a not in actions for a in listed):
+                raise ValueError(self._key_error(actions, listed))
+        elif any(a not in self._index for a in actions) or any(a not in actions for a in live):
+            raise ValueError(self._key_error(actions, live, finished_ok=True))
         arr = np.zeros((self.n_slots, 3))
         idx = [self._index[a] for a in live]
         try:
@@ -216,6 +253,8 @@ class NfairParallelEnv(ParallelEnv):
             raise ValueError(f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
         arr[idx] = stacked
         obs, rew, term, trunc, info_slots = self._step_slots(arr)
+        if self.config.keep_finished_agents:
+            return self._fixed_count_dicts(listed, obs, rew, term, trunc, info_slots)
         observations = {a: obs[i] for a, i in zip(live, idx)}
         rewards = {a: float(rew[i]) for a, i in zip(live, idx)}
         terminations = {a: bool(term[i]) for a, i in zip(live, idx)}
@@ -226,14 +265,44 @@ class NfairParallelEnv(ParallelEnv):
             self.render()
         return observations, rewards, terminations, truncations, infos
 
-    def _key_error(self, actions: dict, live: list[str]) -> str:
-        """Message for an action dict whose keys are not exactly ``live``."""
+    def _fixed_count_dicts(self, listed, obs, rew, term, trunc, info_slots):
+        """Per-agent dicts over every listed agent (``keep_finished_agents``); see the class docstring."""
+        was = ~(self._ended_term | self._ended_trunc)  # slots flying before this step
+        self._ended_term |= term
+        self._ended_trunc |= trunc
+        self._frozen_obs[was] = obs[was]
+        fobs = self._frozen_obs
+        active = self._state.active
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for a in listed:  # the per-agent dicts themselves (PettingZoo's API)
+            i = self._index[a]
+            observations[a] = fobs[i].copy()
+            rewards[a] = float(rew[i]) if was[i] else 0.0
+            terminations[a] = bool(self._ended_term[i])
+            truncations[a] = bool(self._ended_trunc[i])
+            infos[a] = {**info_slots.get(i, {}), "active": bool(active[i])}
+        self.agents = list(listed) if active.any() else []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _key_error(self, actions: dict, live: list[str], finished_ok: bool = False) -> str:
+        """Message for an action dict whose keys do not match ``live``.
+
+        Args:
+            actions: the action dict given to ``step``.
+            live: the agents that must have an entry.
+            finished_ok: entries for finished agents are allowed (only unknown names and
+                missing live agents are reported).
+        """
         extra = sorted(set(actions) - set(live), key=str)
         parts = [f"missing {sorted(set(live) - set(actions))}"] if set(live) - set(actions) else []
         finished = [a for a in extra if a in self._index]
         unknown = [a for a in extra if a not in self._index]
-        parts += [f"finished agents {finished}"] if finished else []
+        parts += [f"finished agents {finished}"] if finished and not finished_ok else []
         parts += [f"unknown agents {unknown}"] if unknown else []
+        if finished_ok:
+            return "actions must have one entry per flying agent and no unknown names: " + "; ".join(parts)
         return "actions must have exactly one entry per live agent in env.agents: " + "; ".join(parts)
 
     def step_slots(self, actions: np.ndarray):
@@ -255,7 +324,12 @@ class NfairParallelEnv(ParallelEnv):
         if not self._state.active.any():
             raise RuntimeError("the episode is over: call reset()")
         out = self._step_slots(a)
-        self.agents = [self.possible_agents[i] for i in np.flatnonzero(self._state.active)]
+        if self.config.keep_finished_agents:
+            self._ended_term |= out[2]
+            self._ended_trunc |= out[3]
+            self.agents = list(self.possible_agents) if self._state.active.any() else []
+        else:
+            self.agents = [self.possible_agents[i] for i in np.flatnonzero(self._state.active)]
         return out
 
     def _step_slots(self, actions: np.ndarray):
@@ -442,8 +516,12 @@ class NfairParallelEnv(ParallelEnv):
             st.active[i] = True
             self._dist[i] = np.linalg.norm(goal - start)
             self._metrics.start[i] = start
+            self._ended_term[i] = self._ended_trunc[i] = False
             placed[n_done] = True
-        self.agents = [self.possible_agents[i] for i in np.flatnonzero(st.active)]
+        if self.config.keep_finished_agents:
+            self.agents = list(self.possible_agents) if st.active.any() else []
+        else:
+            self.agents = [self.possible_agents[i] for i in np.flatnonzero(st.active)]
         return placed
 
     def observe_slots(self) -> np.ndarray:

@@ -116,8 +116,8 @@ def test_bad_actions_raise(actions, match):
         env.step(actions)
 
 
-def test_finished_agent_action_rejected():
-    env = nfair_env.parallel_env(scenario=two_aircraft(goal_dist=0.02))
+def test_finished_agent_action_rejected_when_strict():
+    env = nfair_env.parallel_env(scenario=two_aircraft(goal_dist=0.02), strict_actions=True)
     env.reset(seed=0)
     for _ in range(100):  # bounded
         env.step(zero(env))
