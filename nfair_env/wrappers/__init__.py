@@ -1,0 +1,7 @@
+"""Adapters for RL libraries (each module imports its library; this package imports none).
+
+* :mod:`nfair_env.wrappers.rllib`: an RLlib ``MultiAgentEnv`` and a shared-policy PPO config
+  (needs ``pip install nfair-env[rllib]``, which pins gymnasium 1.2.x through Ray).
+* :mod:`nfair_env.wrappers.torchrl`: the TorchRL ``PettingZooWrapper`` recipe that works
+  with aircraft leaving the episode (``pip install nfair-env[torchrl]``).
+"""

@@ -1,0 +1,123 @@
+"""RLlib adapter and shared-policy PPO (run in the RLlib venv: ``pytest tests_rllib``)."""
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+pytest.importorskip("ray.rllib")
+
+from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv  # noqa: E402
+from ray.rllib.utils.pre_checks.env import check_multiagent_environments  # noqa: E402
+
+import nfair_env  # noqa: E402
+from nfair_env.scenarios import AircraftLimits, Scenario, Workspace  # noqa: E402
+from nfair_env.wrappers.rllib import NfairMultiAgentEnv, shared_policy_ppo_config  # noqa: E402
+
+
+def arrive_at_step_one() -> Scenario:
+    """Aircraft 0 starts 0.001 from its goal (arrival radius 0.01, at most 0.002 flown per step):
+    it arrives on step 1 whatever it does; aircraft 1 and 2 are far from theirs."""
+    lim = AircraftLimits.broadcast(3, u_min=-2e-3, u_max=2e-3, u_desired=5e-4, omega_max=0.05,
+                                   climb_limit=np.deg2rad(15), descent_limit=np.deg2rad(-20), radius=0.025)
+    return Scenario(
+        name="arrive_at_step_one",
+        start_pos=np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]),
+        start_heading=np.array([0.0, np.pi, -np.pi / 2]),
+        goal_pos=np.array([[0.001, 0.0, 0.0], [-0.6, 0.0, 0.0], [0.0, -0.6, 0.0]]),
+        goal_heading=np.array([0.0, np.pi, -np.pi / 2]),
+        limits=lim, sep_h=0.05, sep_v=0.05, lookahead=100.0, workspace=Workspace("sphere", (0, 0, 0), 1.0),
+        dt=1.0, max_steps=500, target_radius=0.01, arrival_radius=0.01,
+        arrival_heading_tol=np.deg2rad(10), sensing_radius=0.3,
+    )
+
+
+def random_actions(env, rng):
+    live = env.live_agents if isinstance(env, NfairMultiAgentEnv) else env.agents
+    return {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in live}
+
+
+def test_all_is_true_when_terminate_and_truncate_share_a_step():
+    env = NfairMultiAgentEnv({"scenario": arrive_at_step_one(), "max_cycles": 1})
+    check_multiagent_environments(env)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    _, _, term, trunc, infos = env.step(random_actions(env, rng))
+    assert term == {"aircraft_0": True, "aircraft_1": False, "aircraft_2": False, "__all__": False}
+    assert trunc == {"aircraft_0": False, "aircraft_1": True, "aircraft_2": True, "__all__": True}
+    assert env.live_agents == [] and infos["aircraft_0"]["outcome"] == "arrived"
+    # RLlib's own wrapper leaves the episode open here (the bug this adapter fixes).
+    rl = ParallelPettingZooEnv(nfair_env.parallel_env(scenario=arrive_at_step_one(), max_cycles=1))
+    rl.reset(seed=0)
+    _, _, t2, tr2, _ = rl.step(random_actions(rl.par_env, rng))
+    assert not t2["__all__"] and not tr2["__all__"]
+
+
+def test_all_terminated_when_every_aircraft_ends_without_truncation():
+    env = NfairMultiAgentEnv({"scenario": "head_on", "max_cycles": 5000})
+    env.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(5000):  # bounded by max_cycles
+        _, _, term, trunc, _ = env.step(random_actions(env, rng))
+        assert term["__all__"] == (not env.live_agents and not any(v for k, v in trunc.items() if k != "__all__"))
+        if term["__all__"] or trunc["__all__"]:
+            break
+    assert not env.live_agents
+
+
+def test_spaces_and_episode_over_error():
+    env = NfairMultiAgentEnv({"scenario": "paper5", "max_cycles": 2})
+    assert set(env.observation_spaces) == set(env.possible_agents) == set(env.action_spaces)
+    assert env.get_observation_space("aircraft_0") is env.par_env.observation_space("aircraft_0")
+    env.reset(seed=0)
+    rng = np.random.default_rng(2)
+    env.step(random_actions(env, rng))
+    _, _, term, trunc, _ = env.step(random_actions(env, rng))
+    assert trunc["__all__"] and not term["__all__"]
+    with pytest.raises(RuntimeError, match="episode is over"):
+        env.step({})
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_ppo_one_iteration_two_env_runners(ray_local):
+    """Episodes where aircraft 0 terminates on the step the others truncate, sampled by 2 workers."""
+    config = shared_policy_ppo_config({"scenario": arrive_at_step_one(), "max_cycles": 1}, num_env_runners=2,
+                                      train_batch_size=200, minibatch_size=100, num_epochs=1)
+    algo = config.build_algo()
+    try:
+        result = algo.train()
+    finally:
+        algo.stop()
+    er = result["env_runners"]
+    steps = er["num_agent_steps_sampled"]
+    steps = sum(steps.values()) if isinstance(steps, dict) else steps
+    assert steps >= 200 * 3  # 3 agent steps per 1-step episode
+    assert er["num_episodes"] >= 200  # every episode is one env step long
+    assert np.isfinite(er["episode_return_mean"])
+
+
+def test_example_script_on_a_running_cluster(ray_local):
+    """examples/rllib_ppo.py joins the running Ray instance through --address (as on a cluster)."""
+    import os
+    import pathlib
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    addr = ray.get_runtime_context().gcs_address
+    env = {**os.environ, "PYTHONPATH": f"{root}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    proc = subprocess.run(
+        [sys.executable, str(root / "examples" / "rllib_ppo.py"), "--scenario", "head_on", "--iterations", "2",
+         "--env-runners", "1", "--address", addr, "--max-cycles", "50", "--train-batch", "200",
+         "--minibatch", "100", "--epochs", "1"],
+        capture_output=True, text=True, timeout=300, env=env,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("iteration ")]
+    assert [ln.split(":")[0] for ln in lines] == ["iteration 1", "iteration 2"]
+    assert all("agent_steps_sampled=" in ln and "episode_return_mean=" in ln for ln in lines)
