@@ -121,3 +121,23 @@ def test_example_script_on_a_running_cluster(ray_local):
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("iteration ")]
     assert [ln.split(":")[0] for ln in lines] == ["iteration 1", "iteration 2"]
     assert all("agent_steps_sampled=" in ln and "episode_return_mean=" in ln for ln in lines)
+
+
+def test_env_runner_samples_where_rllibs_own_wrapper_fails():
+    """RLlib's MultiAgentEnvRunner (in the driver) on 1-step episodes (terminate + truncate together)."""
+    from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
+
+    env_config = {"scenario": arrive_at_step_one(), "max_cycles": 1}
+    base = shared_policy_ppo_config(env_config)
+    runner = MultiAgentEnvRunner(config=base)
+    episodes = runner.sample(num_timesteps=50, random_actions=True)
+    assert len(episodes) >= 50 and sum(e.agent_steps() for e in episodes) >= 150
+    runner.stop()
+    theirs = base.copy(copy_frozen=False).environment(
+        lambda c: ParallelPettingZooEnv(nfair_env.parallel_env(**c)), env_config=env_config)
+    theirs.disable_env_checking = True
+    runner = MultiAgentEnvRunner(config=theirs)
+    with pytest.raises(RuntimeError) as err:  # RLlib re-raises; the env's error is the cause
+        runner.sample(num_timesteps=50, random_actions=True)
+    chain = [err.value.__cause__, err.value.__context__]
+    assert any(e is not None and "episode is over" in str(e) for e in chain), chain
