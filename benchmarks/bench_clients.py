@@ -8,6 +8,8 @@ their own venvs, see docs/ecosystem.md):
   respawn on, 1 copy), random actions.
 * ``TorchRL``: ``PettingZooWrapper`` (the recipe of :mod:`nfair_env.wrappers.torchrl`),
   ``env.rollout`` with random actions; agent steps counted from the ``mask``.
+* ``TorchRL native``: :func:`nfair_env.wrappers.torchrl.NfairTorchRLEnv`, an ``EnvBase``
+  over the array step ``step_slots`` (same keys), the same rollout.
 * ``RLlib``: ``MultiAgentEnvRunner.sample(random_actions=True)`` in the driver (0 env
   runners) over :class:`nfair_env.wrappers.rllib.NfairMultiAgentEnv`.
 * ``AgileRL``: ``AsyncPettingZooVecEnv`` (1 subprocess copy, ``keep_finished_agents``),
@@ -81,6 +83,17 @@ def bench_torchrl(n: int, steps: int) -> tuple[int, float]:
     return int(td.get((GROUP, "mask")).sum()), dt
 
 
+def bench_torchrl_native(n: int, steps: int) -> tuple[int, float]:
+    from nfair_env.wrappers.torchrl import GROUP, NfairTorchRLEnv
+
+    env = NfairTorchRLEnv(seed=0, **_env_kwargs(n))
+    env.rollout(20, break_when_any_done=False)  # warm-up
+    t0 = time.perf_counter()
+    td = env.rollout(steps, break_when_any_done=False)
+    dt = time.perf_counter() - t0
+    return int(td.get((GROUP, "mask")).sum()), dt
+
+
 def bench_rllib(n: int, steps: int) -> tuple[int, float]:
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
@@ -121,6 +134,7 @@ CLIENTS = {
     "nfair dict": ("numpy", bench_nfair),
     "SB3 NfairVecEnv": ("stable_baselines3", bench_sb3),
     "TorchRL": ("torchrl", bench_torchrl),
+    "TorchRL native (step_slots)": ("torchrl", bench_torchrl_native),
     "RLlib (sampling, 0 runners)": ("ray.rllib", bench_rllib),
     "AgileRL (async vec, 1 copy)": ("agilerl", bench_agilerl),
 }

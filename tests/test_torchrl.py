@@ -119,3 +119,34 @@ def test_torchrl_ppo_example_runs():
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("iteration ")]
     assert len(lines) == 2 and all("episode_return_mean=" in ln for ln in lines)
     assert "episodes=2" in lines[0]  # 200 frames of 100-step episodes
+
+
+# ---------------------------------------------------------------- the native EnvBase over step_slots
+def test_native_env_specs_and_same_data_as_the_wrapper():
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv
+
+    native = NfairTorchRLEnv(staggered(), max_cycles=350, seed=0)
+    check_env_specs(native)
+    wrapper = make_torchrl_env(staggered(), max_cycles=350, seed=0)
+    ta = native.rollout(700, policy=straight_policy, break_when_any_done=False)  # two episodes
+    tb = wrapper.rollout(700, policy=straight_policy, break_when_any_done=False)
+    keys = set(tb.keys(True, True))
+    assert set(ta.keys(True, True)) == keys
+    for k in keys:
+        if k[-1] == "truncated":
+            continue  # the wrapper also marks aircraft truncated once they have arrived (below)
+        x, y = ta.get(k), tb.get(k)
+        assert torch.equal(x, y) if x.dtype == torch.bool else torch.allclose(x, y, atol=1e-6), k
+    trunc = ta.get(("next", GROUP, "truncated")).squeeze(-1).numpy()
+    assert not trunc[:349, :3].any() and trunc[349, 3] and not trunc[349, :3].any()  # arrivals are not truncations
+
+
+def test_native_env_in_a_serial_batch():
+    from torchrl.envs import SerialEnv
+
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv
+
+    env = SerialEnv(2, lambda: NfairTorchRLEnv("paper5", max_cycles=30))
+    td = env.rollout(65, break_when_any_done=False)
+    assert td.batch_size == (2, 65)
+    assert td.get(("next", "done")).squeeze(-1).sum(-1).tolist() == [2, 2]  # each copy: 2 episodes of 30 steps
