@@ -21,6 +21,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--scenario", default="paper5", help="registered scenario name or a scenario JSON file")
     p.add_argument("--iterations", type=int, default=5, help="collect + train iterations (>= 1)")
     p.add_argument("--critic", choices=["ippo", "mappo"], default="mappo")
+    p.add_argument("--env", choices=["wrapper", "native"], default="wrapper",
+                   help="PettingZooWrapper recipe, or the native EnvBase over step_slots (same keys)")
     p.add_argument("--frames", type=int, default=1000, help="env steps collected per iteration")
     p.add_argument("--max-cycles", type=int, default=300, help="env steps per episode before truncation")
     p.add_argument("--epochs", type=int, default=4)
@@ -43,10 +45,10 @@ def main(argv=None) -> int:
     from torchrl.modules import ProbabilisticActor, TanhNormal
     from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
-    from nfair_env.wrappers.torchrl import GROUP, make_torchrl_env
+    from nfair_env.wrappers.torchrl import GROUP, NfairTorchRLEnv, make_torchrl_env
 
     torch.manual_seed(args.seed)
-    env = make_torchrl_env(args.scenario, return_state=args.critic == "mappo", seed=args.seed,
+    env = (NfairTorchRLEnv if args.env == "native" else make_torchrl_env)(args.scenario, return_state=args.critic == "mappo", seed=args.seed,
                            max_cycles=args.max_cycles)
     obs_dim = env.observation_spec[GROUP, "observation"].shape[-1]
     n_agents = env.observation_spec[GROUP, "observation"].shape[-2]

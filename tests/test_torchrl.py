@@ -108,11 +108,12 @@ def test_random_policy_rollout_has_finite_data():
         assert torch.isfinite(td.get(key)).all()
 
 
-def test_torchrl_ppo_example_runs():
+@pytest.mark.parametrize("which", ["wrapper", "native"])
+def test_torchrl_ppo_example_runs(which):
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
     proc = subprocess.run(
         [sys.executable, str(ROOT / "examples" / "torchrl_ppo.py"), "--scenario", "head_on", "--iterations", "2",
-         "--frames", "200", "--max-cycles", "100", "--epochs", "1", "--minibatch", "200"],
+         "--frames", "200", "--max-cycles", "100", "--epochs", "1", "--minibatch", "200", "--env", which],
         capture_output=True, text=True, timeout=300, env=env,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
