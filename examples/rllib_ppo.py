@@ -9,8 +9,9 @@ others) pass ``--address auto`` (on a cluster node) or ``--address HEAD:6379``; 
 are then spread over the cluster's CPUs. Every node needs nfair installed (``pip install
 nfair-env[rllib]``) and, for a JSON scenario, the file at the same path.
 
-Prints one line per training iteration: the agent steps sampled in it and the mean episode
-return (over the episodes that ended in it; "n/a" when none did). Exits 0.
+Prints one line per training iteration: the agent steps sampled in it and RLlib's mean episode
+return (the return summed over all aircraft, over the episodes that ended in it; "n/a" when
+none did). Exits 0.
 """
 
 from __future__ import annotations
