@@ -59,7 +59,8 @@ class EnvConfig:
             whole episode ends (for libraries that need a fixed agent count, e.g. AgileRL):
             it is frozen where it ended, its observation is the one of its last step, its
             reward is 0, its termination/truncation flag stays True, and its info carries
-            ``active=False``. ``env.agents`` empties when every aircraft has ended.
+            ``active=False``. ``env.agents`` empties when every aircraft has ended. This is
+            outside PettingZoo's contract (a finished agent stays in ``agents``), hence opt-in.
     """
 
     substeps: int = 1

@@ -48,7 +48,8 @@ class NfairParallelEnv(ParallelEnv):
     **Fixed agent count** (``EnvConfig(keep_finished_agents=True)``): finished aircraft
     stay in ``env.agents`` until every aircraft has ended; each is frozen where it ended,
     gets the observation of its last step, reward 0, its termination/truncation flag
-    stays True, and ``infos[agent]["active"]`` is False (True while it flies).
+    stays True, and ``infos[agent]["active"]`` is False (True while it flies). This leaves
+    PettingZoo's contract (finished agents leave ``agents``), so it is off by default.
 
     **Global state** (for centralised critics): :meth:`state` and :attr:`state_space`,
     ``(N * 13,)`` float32, layout and normalisation in :mod:`nfair_env.global_state`.
