@@ -245,3 +245,18 @@ def test_pettingzoo_test_set(name):
 def test_pettingzoo_render_test(name):
     render_test(lambda render_mode=None: nfair_env.env(scenario=name, max_cycles=10, render_mode=render_mode,
                                                        render_size=(64, 96)))
+
+
+def test_keep_finished_agents_is_outside_pettingzoos_contract():
+    """Aircraft 0 starts 0.001 from its goal: it arrives on step 1 and stays listed, frozen.
+    Seeding still holds; PettingZoo's API test rejects a finished agent left in ``agents``
+    (the mode is opt-in, for libraries that need a fixed agent count)."""
+    make = lambda: nfair_env.parallel_env(scenario=two_aircraft(goal_dist=0.001, max_steps=80),  # noqa: E731
+                                          keep_finished_agents=True)
+    parallel_seed_test(make, num_cycles=100)
+    env = make()
+    env.reset(seed=0)
+    _, _, term, _, info = env.step({a: env.action_space(a).sample() for a in env.agents})
+    assert term["aircraft_0"] and info["aircraft_0"]["outcome"] == "arrived" and env.agents == env.possible_agents
+    with pytest.raises(AssertionError, match="aircraft_0"):
+        parallel_api_test(make(), num_cycles=100)
