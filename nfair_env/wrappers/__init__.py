@@ -3,5 +3,6 @@
 * :mod:`nfair_env.wrappers.rllib`: an RLlib ``MultiAgentEnv`` and a shared-policy PPO config
   (needs ``pip install nfair-env[rllib]``, which pins gymnasium 1.2.x through Ray).
 * :mod:`nfair_env.wrappers.torchrl`: the TorchRL ``PettingZooWrapper`` recipe that works
-  with aircraft leaving the episode (``pip install nfair-env[torchrl]``).
+  with aircraft leaving the episode, and a native TorchRL env over the array step
+  (``pip install nfair-env[torchrl]``).
 """

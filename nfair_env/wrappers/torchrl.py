@@ -13,11 +13,21 @@ The settings that work with aircraft leaving the episode at different steps:
 
 Do not combine with ``keep_finished_agents=True`` (TorchRL masks agents itself, and builds
 its info spec from the reset infos).
+
+:class:`NfairTorchRLEnv` gives the same keys as a native ``EnvBase`` over nfair's array step
+``step_slots`` (no per-agent dicts; 2-5x the wrapper's throughput, docs/ecosystem.md).
+This module imports torch, tensordict and torchrl.
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase, PettingZooWrapper
 
 import nfair_env
 
@@ -42,8 +52,6 @@ def make_torchrl_env(scenario: Any = "paper5", return_state: bool = True, device
         (N, 3), ``("aircraft", "reward" | "done" | "terminated" | "truncated" | "mask")`` (N, 1)
         or (N,), root ``done`` / ``terminated`` / ``truncated`` (1,), ``state`` (N * 13,).
     """
-    from torchrl.envs import PettingZooWrapper
-
     if kwargs.get("keep_finished_agents"):
         raise ValueError("keep_finished_agents must be False with TorchRL (it masks finished agents itself)")
     env = nfair_env.parallel_env(scenario=scenario, **kwargs)
@@ -51,136 +59,115 @@ def make_torchrl_env(scenario: Any = "paper5", return_state: bool = True, device
                              use_mask=True, done_on_any=False, categorical_actions=False, seed=seed, device=device)
 
 
-def _native_env_class():
-    """Build :class:`NfairTorchRLEnv` lazily (so this module imports without torchrl)."""
-    import numpy as np
-    import torch
-    from tensordict import TensorDict
-    from torchrl.data import Bounded, Categorical, Composite, Unbounded
-    from torchrl.envs import EnvBase
+class NfairTorchRLEnv(EnvBase):
+    """nfair as a native TorchRL ``EnvBase`` over the array step ``step_slots`` (no per-agent dicts).
 
-    class NfairTorchRLEnv(EnvBase):
-        """nfair as a native TorchRL ``EnvBase`` over the array step ``step_slots`` (no per-agent dicts).
+    Same keys, shapes and episode semantics as :func:`make_torchrl_env` (the
+    ``PettingZooWrapper`` recipe), without building per-agent dicts each step:
+    ``("aircraft", "observation")`` (N, obs_dim) (zeros for aircraft finished before the
+    step), ``("aircraft", "action")`` (N, 3) (rows of finished aircraft ignored),
+    ``("aircraft", "reward")`` (N, 1) (0 once finished), ``("aircraft", "done" |
+    "terminated" | "truncated")`` (N, 1) (set from the step an aircraft ends on),
+    ``("aircraft", "mask")`` (N,) (still flying), root ``done`` = every aircraft done,
+    root ``terminated`` / ``truncated`` = every aircraft terminated / truncated, and
+    ``state`` (N * 13,) when ``return_state``. Batch copies with TorchRL's
+    ``SerialEnv`` / ``ParallelEnv``.
 
-        Same keys, shapes and episode semantics as :func:`make_torchrl_env` (the
-        ``PettingZooWrapper`` recipe), without building per-agent dicts each step:
-        ``("aircraft", "observation")`` (N, obs_dim) (zeros for aircraft finished before the
-        step), ``("aircraft", "action")`` (N, 3) (rows of finished aircraft ignored),
-        ``("aircraft", "reward")`` (N, 1) (0 once finished), ``("aircraft", "done" |
-        "terminated" | "truncated")`` (N, 1) (set from the step an aircraft ends on),
-        ``("aircraft", "mask")`` (N,) (still flying), root ``done`` = every aircraft done,
-        root ``terminated`` / ``truncated`` = every aircraft terminated / truncated, and
-        ``state`` (N * 13,) when ``return_state``. Batch copies with TorchRL's
-        ``SerialEnv`` / ``ParallelEnv``.
+    Args:
+        scenario: registered name, JSON path or Scenario.
+        return_state: add the global state.
+        device: torch device.
+        seed: seed of the first reset.
+        kwargs: :func:`nfair_env.parallel_env` keyword arguments.
+    """
 
-        Args:
-            scenario: registered name, JSON path or Scenario.
-            return_state: add the global state.
-            device: torch device.
-            seed: seed of the first reset.
-            kwargs: :func:`nfair_env.parallel_env` keyword arguments.
-        """
+    def __init__(self, scenario: Any = "paper5", return_state: bool = True, device: str = "cpu",
+                 seed: int | None = None, **kwargs: Any) -> None:
+        if kwargs.get("keep_finished_agents"):
+            raise ValueError("keep_finished_agents must be False with TorchRL (it masks finished agents itself)")
+        super().__init__(device=device, batch_size=torch.Size([]))
+        self.par_env = nfair_env.parallel_env(scenario=scenario, **kwargs)
+        self.return_state = bool(return_state)
+        self._seed = seed
+        pe = self.par_env
+        n = pe.n_slots
+        a0 = pe.possible_agents[0]
+        ob = pe.observation_space(a0)
+        self.n_agents = n
+        obs_spec = Composite(
+            {GROUP: Composite(
+                {"observation": Bounded(float(ob.low.min()), float(ob.high.max()), (n, ob.shape[0]),
+                                        dtype=torch.float32, device=self.device),
+                 "mask": Categorical(2, (n,), dtype=torch.bool, device=self.device)},
+                shape=(n,), device=self.device)},
+            device=self.device,
+        )
+        if self.return_state:
+            ss = pe.state_space
+            obs_spec["state"] = Bounded(torch.as_tensor(ss.low), torch.as_tensor(ss.high), ss.shape,
+                                        dtype=torch.float32, device=self.device)
+        self.observation_spec = obs_spec
+        self.action_spec = Composite(
+            {GROUP: Composite({"action": Bounded(-1.0, 1.0, (n, 3), dtype=torch.float32, device=self.device)},
+                              shape=(n,), device=self.device)},
+            device=self.device,
+        )
+        self.reward_spec = Composite(
+            {GROUP: Composite({"reward": Unbounded((n, 1), dtype=torch.float32, device=self.device)},
+                              shape=(n,), device=self.device)},
+            device=self.device,
+        )
+        flag = {k: Categorical(2, (n, 1), dtype=torch.bool, device=self.device)
+                for k in ("done", "terminated", "truncated")}
+        self.done_spec = Composite(
+            {**{k: Categorical(2, (1,), dtype=torch.bool, device=self.device)
+                for k in ("done", "terminated", "truncated")},
+             GROUP: Composite(flag, shape=(n,), device=self.device)},
+            device=self.device,
+        )
+        self._term = np.zeros(n, bool)
+        self._trunc = np.zeros(n, bool)
 
-        def __init__(self, scenario: Any = "paper5", return_state: bool = True, device: str = "cpu",
-                     seed: int | None = None, **kwargs: Any) -> None:
-            if kwargs.get("keep_finished_agents"):
-                raise ValueError("keep_finished_agents must be False with TorchRL (it masks finished agents itself)")
-            super().__init__(device=device, batch_size=torch.Size([]))
-            self.par_env = nfair_env.parallel_env(scenario=scenario, **kwargs)
-            self.return_state = bool(return_state)
-            self._seed = seed
-            pe = self.par_env
-            n = pe.n_slots
-            a0 = pe.possible_agents[0]
-            ob = pe.observation_space(a0)
-            self.n_agents = n
-            obs_spec = Composite(
-                {GROUP: Composite(
-                    {"observation": Bounded(float(ob.low.min()), float(ob.high.max()), (n, ob.shape[0]),
-                                            dtype=torch.float32, device=self.device),
-                     "mask": Categorical(2, (n,), dtype=torch.bool, device=self.device)},
-                    shape=(n,), device=self.device)},
-                device=self.device,
-            )
-            if self.return_state:
-                ss = pe.state_space
-                obs_spec["state"] = Bounded(torch.as_tensor(ss.low), torch.as_tensor(ss.high), ss.shape,
-                                            dtype=torch.float32, device=self.device)
-            self.observation_spec = obs_spec
-            self.action_spec = Composite(
-                {GROUP: Composite({"action": Bounded(-1.0, 1.0, (n, 3), dtype=torch.float32, device=self.device)},
-                                  shape=(n,), device=self.device)},
-                device=self.device,
-            )
-            self.reward_spec = Composite(
-                {GROUP: Composite({"reward": Unbounded((n, 1), dtype=torch.float32, device=self.device)},
-                                  shape=(n,), device=self.device)},
-                device=self.device,
-            )
-            flag = {k: Categorical(2, (n, 1), dtype=torch.bool, device=self.device)
-                    for k in ("done", "terminated", "truncated")}
-            self.done_spec = Composite(
-                {**{k: Categorical(2, (1,), dtype=torch.bool, device=self.device)
-                    for k in ("done", "terminated", "truncated")},
-                 GROUP: Composite(flag, shape=(n,), device=self.device)},
-                device=self.device,
-            )
-            self._term = np.zeros(n, bool)
-            self._trunc = np.zeros(n, bool)
+    def _out(self, obs: np.ndarray, active: np.ndarray) -> dict:
+        t = torch.as_tensor
+        out = {GROUP: {"observation": t(obs, device=self.device), "mask": t(active, device=self.device),
+                       "done": t((self._term | self._trunc)[:, None], device=self.device),
+                       "terminated": t(self._term[:, None].copy(), device=self.device),
+                       "truncated": t(self._trunc[:, None].copy(), device=self.device)}}
+        ended = self._term | self._trunc
+        out["done"] = t([bool(ended.all())], device=self.device)
+        out["terminated"] = t([bool(self._term.all())], device=self.device)
+        out["truncated"] = t([bool(self._trunc.all())], device=self.device)
+        if self.return_state:
+            out["state"] = t(self.par_env.state(), device=self.device)
+        return out
 
-        def _out(self, obs: np.ndarray, active: np.ndarray) -> dict:
-            t = torch.as_tensor
-            out = {GROUP: {"observation": t(obs, device=self.device), "mask": t(active, device=self.device),
-                           "done": t((self._term | self._trunc)[:, None], device=self.device),
-                           "terminated": t(self._term[:, None].copy(), device=self.device),
-                           "truncated": t(self._trunc[:, None].copy(), device=self.device)}}
-            ended = self._term | self._trunc
-            out["done"] = t([bool(ended.all())], device=self.device)
-            out["terminated"] = t([bool(self._term.all())], device=self.device)
-            out["truncated"] = t([bool(self._trunc.all())], device=self.device)
-            if self.return_state:
-                out["state"] = t(self.par_env.state(), device=self.device)
-            return out
+    def _reset(self, tensordict=None, **kwargs):
+        self.par_env.reset(seed=self._seed)
+        self._seed = None
+        self._term[:] = False
+        self._trunc[:] = False
+        obs = self.par_env.observe_slots()
+        active = np.ones(self.n_agents, bool)
+        return self._td(self._out(obs, active))
 
-        def _reset(self, tensordict=None, **kwargs):
-            self.par_env.reset(seed=self._seed)
-            self._seed = None
-            self._term[:] = False
-            self._trunc[:] = False
-            obs = self.par_env.observe_slots()
-            active = np.ones(self.n_agents, bool)
-            return self._td(self._out(obs, active))
+    def _td(self, out: dict) -> TensorDict:
+        out[GROUP] = TensorDict(out[GROUP], batch_size=(self.n_agents,), device=self.device)
+        return TensorDict(out, batch_size=self.batch_size, device=self.device)
 
-        def _td(self, out: dict) -> "TensorDict":
-            out[GROUP] = TensorDict(out[GROUP], batch_size=(self.n_agents,), device=self.device)
-            return TensorDict(out, batch_size=self.batch_size, device=self.device)
+    def _step(self, tensordict):
+        act = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
+        pe = self.par_env
+        was = ~(self._term | self._trunc)  # flying before the step
+        act[~was] = 0.0  # rows of finished aircraft are ignored (may be anything)
+        obs, rew, term, trunc, _ = pe.step_slots(act)
+        self._term |= term
+        self._trunc |= trunc
+        obs = obs * was[:, None]
+        out = self._out(obs.astype(np.float32), ~(self._term | self._trunc))
+        out[GROUP]["reward"] = torch.as_tensor((rew * was)[:, None], dtype=torch.float32, device=self.device)
+        return self._td(out)
 
-        def _step(self, tensordict):
-            act = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
-            pe = self.par_env
-            was = ~(self._term | self._trunc)  # flying before the step
-            act[~was] = 0.0  # rows of finished aircraft are ignored (may be anything)
-            obs, rew, term, trunc, _ = pe.step_slots(act)
-            self._term |= term
-            self._trunc |= trunc
-            obs = obs * was[:, None]
-            out = self._out(obs.astype(np.float32), ~(self._term | self._trunc))
-            out[GROUP]["reward"] = torch.as_tensor((rew * was)[:, None], dtype=torch.float32, device=self.device)
-            return self._td(out)
-
-        def _set_seed(self, seed: int | None):
-            self._seed = seed
-            return seed
-
-    return NfairTorchRLEnv
-
-
-def NfairTorchRLEnv(*args: Any, **kwargs: Any):  # noqa: N802 (a class built on first use)
-    """A native TorchRL env over ``step_slots`` (see the class docstring built by ``_native_env_class``)."""
-    global _NATIVE
-    if _NATIVE is None:
-        _NATIVE = _native_env_class()
-    return _NATIVE(*args, **kwargs)
-
-
-_NATIVE = None
+    def _set_seed(self, seed: int | None):
+        self._seed = seed
+        return seed
