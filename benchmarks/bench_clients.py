@@ -26,6 +26,7 @@ Usage::
     python benchmarks/bench_clients.py                 # clients in this venv, N = 5, 20
     python benchmarks/bench_clients.py --ppo --iterations 4
     python benchmarks/bench_clients.py --quick
+    python benchmarks/bench_clients.py --no-rollouts --sb3-learn 20480
 """
 
 from __future__ import annotations
@@ -174,12 +175,28 @@ def bench_ppo(runners: list[int], iterations: int) -> list[tuple[int, float, int
     return rows
 
 
+def bench_sb3_learn(total: int) -> tuple[int, float]:
+    """SB3 PPO learning on NfairVecEnv (paper5, 4 copies = 20 aircraft slots, n_steps 256)."""
+    import torch
+    from stable_baselines3 import PPO
+
+    from training.vec_env import NfairVecEnv
+
+    torch.set_num_threads(1)
+    venv = NfairVecEnv("paper5", n_envs=4, env_kwargs={"max_cycles": 500}, respawn=True, seed=0)
+    model = PPO("MlpPolicy", venv, n_steps=256, seed=0)
+    t0 = time.perf_counter()
+    model.learn(total)
+    return int(model.num_timesteps), time.perf_counter() - t0
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description="nfair throughput through RL clients")
     p.add_argument("--quick", action="store_true", help="fewer steps")
     p.add_argument("--ppo", action="store_true", help="also time RLlib PPO iterations with 0, 1, 2 env runners")
     p.add_argument("--iterations", type=int, default=4, help="PPO iterations per runner count (>= 2)")
     p.add_argument("--no-rollouts", action="store_true", help="skip the rollout table")
+    p.add_argument("--sb3-learn", type=int, default=0, help="also time SB3 PPO learning for this many agent steps")
     args = p.parse_args(argv)
     steps = 300 if args.quick else 1500
     if not args.no_rollouts:
@@ -192,6 +209,9 @@ def main(argv=None) -> int:
             for n in (5, 20):
                 k, dt = fn(n, steps)
                 print(f"{name:32s} {n:4d} {k:12d} {dt:8.2f} {k / dt:14.0f}", flush=True)
+    if args.sb3_learn:
+        k, dt = bench_sb3_learn(args.sb3_learn)
+        print(f"\nSB3 PPO learn on NfairVecEnv (paper5 x 4 copies): {k} agent steps in {dt:.2f} s = {k / dt:.0f}/s")
     if args.ppo:
         print("\nRLlib PPO, shared policy, paper5, 2000 env steps (10000 agent steps) per iteration")
         print(f"{'env runners':>11s} {'s/iteration':>12s} {'agent steps':>12s} {'agent-steps/s':>14s}")

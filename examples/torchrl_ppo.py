@@ -96,8 +96,10 @@ def main(argv=None) -> int:
             td.set(prefix + (GROUP, "global_state"), s.unsqueeze(-2).expand(*s.shape[:-1], n_agents, s.shape[-1]))
 
     ep_return = torch.zeros(n_agents)
+    t_end = time.perf_counter()
     for it, data in enumerate(collector, start=1):  # bounded by total_frames
         t0 = time.perf_counter()
+        collect_s = t0 - t_end
         # Per-aircraft episode returns (episodes end when the root done is set).
         rew = data.get(("next", GROUP, "reward")).squeeze(-1)
         done_root = data.get(("next", "done")).squeeze(-1)
@@ -130,8 +132,9 @@ def main(argv=None) -> int:
         live_rew = rew[mask].mean().item() if mask.any() else float("nan")
         ret = f"{sum(finished) / len(finished):.3f}" if finished else "n/a"
         print(f"iteration {it}: episodes={len(finished)} episode_return_mean={ret} "
-              f"reward_per_agent_step={live_rew:.4f} agent_steps={n} train_s={time.perf_counter() - t0:.2f}",
-              flush=True)
+              f"reward_per_agent_step={live_rew:.4f} agent_steps={n} collect_s={collect_s:.2f} "
+              f"train_s={time.perf_counter() - t0:.2f}", flush=True)
+        t_end = time.perf_counter()
     collector.shutdown()
     return 0
 
