@@ -71,6 +71,9 @@ class NfairVectorEnv:
         b, n = self.num_envs, self.n_aircraft
         self.observation_space = spaces.Box(-clip, clip, (b, n, self.sim.obs_dim), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (b, n, 3), np.float32)
+        from .global_state import state_space
+
+        self.single_state_space = state_space(n)
 
     # ------------------------------------------------------------------ state
     @property
@@ -89,6 +92,13 @@ class NfairVectorEnv:
         """(B, N) bool: the slots flying now (a copy's rows for the new episode after an autoreset)."""
         self.sim.require_reset()
         return self.sim.traffic.active.copy()
+
+    def state(self) -> np.ndarray:
+        """(B, N * 13) float32 global state of every copy (layout: :mod:`nfair_env.global_state`)."""
+        from .global_state import global_state_from
+
+        self.sim.require_reset()
+        return global_state_from(self.sim.traffic, self.sim.scenarios)
 
     # ------------------------------------------------------------------ API
     def reset(self, seed: int | Sequence[int] | None = None, options: dict | None = None):

@@ -216,3 +216,15 @@ def test_sparse_path_batched_equals_single():
             break
         env.step_slots(np.zeros((n, 3)))
     assert sim.episode_metrics(1) == env.episode_metrics()
+
+
+def test_vector_env_state_matches_env_state():
+    venv = nfair_env.vector_env("random", num_envs=3, n_aircraft=4)
+    venv.reset(seed=[5, 6, 7])
+    st = venv.state()
+    assert st.shape == (3, venv.single_state_space.shape[0]) and st.dtype == np.float32
+    for b, seed in enumerate([5, 6, 7]):
+        env = nfair_env.parallel_env("random", n_aircraft=4)
+        env.reset(seed=seed)
+        np.testing.assert_array_equal(st[b], env.state())
+        assert venv.single_state_space.contains(st[b])
