@@ -5,9 +5,11 @@ Every invalid value raises ``ValueError`` naming the field and the allowed range
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Mapping
+
+from .validation import (InputError, describe, require_bool, require_int, require_mapping, require_positive,
+                         require_real)
 
 #: Reward terms understood by :mod:`nfair_env.rewards`, with their default weights.
 DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
@@ -22,15 +24,13 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
 }
 
 
-def _check_finite(name: str, value: float) -> None:
-    if not math.isfinite(float(value)):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-
-
-def _check_positive(name: str, value: float) -> None:
-    _check_finite(name, value)
-    if not value > 0:
-        raise ValueError(f"{name} must be > 0, got {value!r}")
+#: Bounds of EnvConfig fields (beyond them the env is meaningless or its arrays explode).
+MAX_SUBSTEPS = 10_000
+MAX_NEIGHBOURS = 1_000
+MAX_REWARD_WEIGHT = 1e9
+#: obs_clip range: below 1e-3 every observation is clipped flat; above 1e6 float32 loses
+#: the resolution of the normalised features.
+OBS_CLIP_MIN, OBS_CLIP_MAX = 1e-3, 1e6
 
 
 @dataclass(frozen=True)
@@ -63,27 +63,24 @@ class EnvConfig:
     obs_clip: float = 10.0
 
     def __post_init__(self) -> None:
-        if not isinstance(self.substeps, int) or self.substeps < 1:
-            raise ValueError(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps < 1):
-            raise ValueError(f"max_steps must be None or an integer >= 1, got {self.max_steps!r}")
-        if not isinstance(self.n_neighbours, int) or self.n_neighbours < 0:
-            raise ValueError(f"n_neighbours must be an integer >= 0, got {self.n_neighbours!r}")
-        if self.sensing_radius is not None:
-            _check_positive("sensing_radius", self.sensing_radius)
-        unknown = set(self.reward_weights) - set(DEFAULT_REWARD_WEIGHTS)
-        if unknown:
-            raise ValueError(
-                f"reward_weights has unknown terms {sorted(unknown)}; allowed: {sorted(DEFAULT_REWARD_WEIGHTS)}"
-            )
-        for name, value in self.reward_weights.items():
-            _check_finite(f"reward_weights[{name!r}]", value)
-        h, w = self.render_size
-        if not (isinstance(h, int) and isinstance(w, int) and 32 <= h <= 4096 and 32 <= w <= 4096):
-            raise ValueError(f"render_size must be two integers in [32, 4096], got {self.render_size!r}")
-
-        if not (math.isfinite(self.obs_clip) and self.obs_clip > 0):
-            raise ValueError(f"obs_clip must be finite and > 0, got {self.obs_clip!r}")
+        # every check goes through nfair_env.validation: bad values raise InputError (a
+        # ValueError) naming the field, the value and the allowed type or range
+        set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
+        set_("substeps", require_int("substeps", self.substeps, min_value=1, max_value=MAX_SUBSTEPS))
+        set_("max_steps", require_int("max_steps", self.max_steps, min_value=1, allow_none=True))
+        set_("n_neighbours", require_int("n_neighbours", self.n_neighbours, min_value=0, max_value=MAX_NEIGHBOURS))
+        set_("sensing_radius", require_positive("sensing_radius", self.sensing_radius, allow_none=True))
+        weights = require_mapping("reward_weights", self.reward_weights, allowed_keys=DEFAULT_REWARD_WEIGHTS)
+        for name, value in weights.items():
+            require_real(f"reward_weights[{name!r}]", value, max_magnitude=MAX_REWARD_WEIGHT)
+        rs = self.render_size
+        if not (isinstance(rs, (tuple, list)) and len(rs) == 2):
+            raise InputError("render_size", f"render_size must be (height, width), two integers in [32, 4096], "
+                                            f"got {describe(rs)}")
+        set_("render_size", tuple(require_int(f"render_size[{k}]", v, min_value=32, max_value=4096)
+                                  for k, v in enumerate(rs)))
+        set_("record_history", require_bool("record_history", self.record_history))
+        set_("obs_clip", require_real("obs_clip", self.obs_clip, min_value=OBS_CLIP_MIN, max_value=OBS_CLIP_MAX))
 
     @property
     def weights(self) -> dict[str, float]:

@@ -15,26 +15,71 @@ from typing import Any
 
 import numpy as np
 
+from ..validation import (MAX_MAGNITUDE, InputError, describe, is_real_number, require_array, require_choice,
+                          require_int, require_positive, require_real, require_str)
+
 WORKSPACE_SHAPES = ("sphere", "cylinder")
 UNIT_SYSTEMS = ("normalised", "si")
+#: Most aircraft a scenario may hold (the env's arrays are (N, ...); beyond this, memory).
+MAX_AIRCRAFT = 1_000_000
+#: Largest |heading| accepted (rad); headings are wrapped, but huge ones lose all precision.
+MAX_HEADING = 1000.0
 
 
-def _as_array(name: str, value: Any, n: int, dims: int | None = None) -> np.ndarray:
-    """Broadcast ``value`` to shape (n,) or (n, dims) float64, rejecting NaN/inf and bad shapes."""
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be numeric, got {value!r}") from exc
-    shape = (n,) if dims is None else (n, dims)
-    if arr.ndim == 0 or (dims is not None and arr.shape == (dims,)):
-        arr = np.broadcast_to(arr, shape)
-    if arr.shape != shape:
-        raise ValueError(f"{name} must have shape {shape} (or be a scalar), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} must be finite (no NaN or inf)")
-    out = np.array(arr, dtype=np.float64)
-    out.setflags(write=False)
-    return out
+def _as_array(name: str, value: Any, n: int, dims: int | None = None, **bounds: Any) -> np.ndarray:
+    """Broadcast ``value`` to shape (n,) or (n, dims) float64 (read-only), rejecting
+    non-numbers, NaN/inf, magnitudes above ``MAX_MAGNITUDE`` and bad shapes (InputError)."""
+    return require_array(name, value, (n,) if dims is None else (n, dims), **bounds)
+
+
+def _first_bad(name: str, bad: np.ndarray, values: np.ndarray, allowed: str) -> None:
+    """Raise InputError for the first aircraft where ``bad`` holds (no-op if none)."""
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise InputError(name, f"{name} must be {allowed} for every aircraft; aircraft {k} has {float(values[k])!r}")
+
+
+def first_contact(pos: np.ndarray, radius: np.ndarray) -> tuple[int, int, float, float] | None:
+    """The first pair of spheres that touch or overlap, via a k-d tree (no N x N work).
+
+    Args:
+        pos: (N, 3) centres. radius: (N,) radii > 0.
+
+    Returns:
+        ``(i, j, distance, r_i + r_j)`` with i < j for the pair with the smallest index i
+        among the overlapping pairs found (``distance <= r_i + r_j``), or None.
+
+    Cost: a tree build and a 2-nearest query, O(N log N); with unequal radii also a
+    ``query_pairs`` at twice the largest radius (pairs closer than that: few in any
+    scenario that passes).
+    """
+    n = pos.shape[0]
+    if n < 2:
+        return None
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pos)
+    d, idx = tree.query(pos, k=2)
+    nn_d, nn = d[:, 1], idx[:, 1]
+    hit = nn_d <= radius + radius[nn]
+    if np.any(hit):
+        i = int(np.flatnonzero(hit)[0])
+        j = int(nn[i])
+        i, j = min(i, j), max(i, j)
+        return i, j, float(np.linalg.norm(pos[i] - pos[j])), float(radius[i] + radius[j])
+    if float(radius.max()) == float(radius.min()):
+        return None  # equal radii: the nearest neighbour decides
+    pairs = tree.query_pairs(2.0 * float(radius.max()), output_type="ndarray")
+    if pairs.shape[0] == 0:
+        return None
+    i, j = pairs[:, 0], pairs[:, 1]
+    dist = np.linalg.norm(pos[i] - pos[j], axis=1)
+    bad = dist <= radius[i] + radius[j]
+    if not np.any(bad):
+        return None
+    k = np.flatnonzero(bad)
+    k = k[np.lexsort((j[k], i[k]))][0]
+    return int(i[k]), int(j[k]), float(dist[k]), float(radius[i[k]] + radius[j[k]])
 
 
 @dataclass(frozen=True)
@@ -56,20 +101,29 @@ class Workspace:
     z_max: float = math.inf
 
     def __post_init__(self) -> None:
-        if self.shape not in WORKSPACE_SHAPES:
-            raise ValueError(f"workspace.shape must be one of {WORKSPACE_SHAPES}, got {self.shape!r}")
-        c = np.asarray(self.center, dtype=float)
-        if c.shape != (3,) or not np.all(np.isfinite(c)):
-            raise ValueError(f"workspace.center must be 3 finite numbers, got {self.center!r}")
+        require_choice("workspace.shape", self.shape, WORKSPACE_SHAPES)
+        c = require_array("workspace.center", self.center, (3,), broadcast=False)
         object.__setattr__(self, "center", tuple(float(v) for v in c))
-        if not (math.isfinite(self.radius) and self.radius > 0):
-            raise ValueError(f"workspace.radius must be finite and > 0, got {self.radius!r}")
+        object.__setattr__(self, "radius", require_positive("workspace.radius", self.radius))
         if self.shape == "cylinder":
-            if not (math.isfinite(self.z_min) and math.isfinite(self.z_max) and self.z_min < self.z_max):
-                raise ValueError(
-                    f"workspace.z_min/z_max must be finite with z_min < z_max for a cylinder, "
-                    f"got {self.z_min!r}, {self.z_max!r}"
-                )
+            z0 = require_real("workspace.z_min", self.z_min)
+            z1 = require_real("workspace.z_max", self.z_max)
+            if not z0 < z1:
+                raise InputError("workspace.z_max", f"workspace.z_min must be < workspace.z_max for a cylinder, "
+                                                    f"got z_min={z0!r}, z_max={z1!r}")
+            object.__setattr__(self, "z_min", z0)
+            object.__setattr__(self, "z_max", z1)
+        else:  # a sphere has no altitude band: only the defaults (or explicit infinities) are meaningful
+            for k in ("z_min", "z_max"):
+                v = getattr(self, k)
+                if not (is_real_number(v) and math.isinf(v)):
+                    raise InputError(f"workspace.{k}", f"workspace.{k} applies to a cylinder only; a sphere "
+                                                       f"takes no {k}, got {describe(v)}")
+
+    @property
+    def height(self) -> float:
+        """Vertical extent: the cylinder's z_max - z_min, or the sphere's diameter."""
+        return float(self.z_max - self.z_min) if self.shape == "cylinder" else 2.0 * float(self.radius)
 
     def contains(self, pos: np.ndarray) -> np.ndarray:
         """(..., 3) positions -> (...,) bool, True inside (boundary included)."""
@@ -122,22 +176,22 @@ class AircraftLimits:
         n = np.shape(self.u_min)[0] if np.ndim(self.u_min) == 1 else None
         for f in fields(self):
             v = getattr(self, f.name)
-            if not (isinstance(v, np.ndarray) and v.ndim == 1 and v.shape[0] == n):
-                raise ValueError(f"limits.{f.name} must be an (N,) array; use AircraftLimits.broadcast")
-        if np.any(self.u_desired <= 0):
-            raise ValueError("limits.u_desired must be > 0")
-        if np.any(self.u_min >= self.u_desired) or np.any(self.u_desired > self.u_max):
-            raise ValueError("limits must satisfy u_min < u_desired <= u_max for every aircraft")
-        if np.any(self.u_max <= 0):
-            raise ValueError("limits.u_max must be > 0")
-        if np.any(self.omega_max <= 0):
-            raise ValueError("limits.omega_max must be > 0 (rad/time)")
-        if np.any(self.climb_limit <= 0) or np.any(self.climb_limit >= math.pi / 2):
-            raise ValueError("limits.climb_limit (alpha_C) must be in (0, pi/2) rad")
-        if np.any(self.descent_limit >= 0) or np.any(self.descent_limit <= -math.pi / 2):
-            raise ValueError("limits.descent_limit (alpha_D) must be in (-pi/2, 0) rad")
-        if np.any(self.radius <= 0):
-            raise ValueError("limits.radius must be > 0")
+            if not (isinstance(v, np.ndarray) and v.ndim == 1 and v.shape[0] == n and v.dtype.kind == "f"):
+                raise InputError(f"limits.{f.name}", f"limits.{f.name} must be an (N,) float array; "
+                                                     "use AircraftLimits.broadcast")
+            if not np.all(np.isfinite(v)):
+                _first_bad(f"limits.{f.name}", ~np.isfinite(v), v, "finite")
+        _first_bad("limits.u_desired", self.u_desired <= 0, self.u_desired, "> 0")
+        _first_bad("limits.u_max", self.u_max <= 0, self.u_max, "> 0")
+        _first_bad("limits.u_min", self.u_min >= self.u_desired, self.u_min, "< u_desired")
+        _first_bad("limits.u_desired", self.u_desired > self.u_max, self.u_desired, "<= u_max")
+        _first_bad("limits.u_min", self.u_min < -self.u_max, self.u_min, ">= -u_max")
+        _first_bad("limits.omega_max", self.omega_max <= 0, self.omega_max, "> 0 (rad/time)")
+        _first_bad("limits.climb_limit", (self.climb_limit <= 0) | (self.climb_limit >= math.pi / 2),
+                   self.climb_limit, "in (0, pi/2) rad")
+        _first_bad("limits.descent_limit", (self.descent_limit >= 0) | (self.descent_limit <= -math.pi / 2),
+                   self.descent_limit, "in (-pi/2, 0) rad")
+        _first_bad("limits.radius", self.radius <= 0, self.radius, "> 0")
 
     @property
     def n(self) -> int:
@@ -205,51 +259,83 @@ class Scenario:
     description: str = ""
 
     def __post_init__(self) -> None:
-        start = np.asarray(self.start_pos, dtype=float)
-        if start.ndim != 2 or start.shape[1] != 3 or start.shape[0] < 1:
-            raise ValueError(f"start_pos must have shape (N, 3) with N >= 1, got {start.shape}")
-        n = start.shape[0]
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
-        set_("start_pos", _as_array("start_pos", start, n, 3))
-        set_("goal_pos", _as_array("goal_pos", self.goal_pos, n, 3))
-        set_("start_heading", _as_array("start_heading", self.start_heading, n))
-        set_("goal_heading", _as_array("goal_heading", self.goal_heading, n))
-        set_("sep_h", _as_array("sep_h", self.sep_h, n))
-        set_("sep_v", _as_array("sep_v", self.sep_v, n))
+        set_("name", require_str("name", self.name, max_len=200))
+        set_("description", require_str("description", self.description))
+        require_choice("units", self.units, UNIT_SYSTEMS)
+        start = self.start_pos
+        shape = np.shape(start) if isinstance(start, np.ndarray) else None
+        if shape is None:
+            try:
+                shape = np.shape(np.asarray(start, dtype=object))
+            except (TypeError, ValueError):
+                shape = ()
+        if len(shape) != 2 or shape[1] != 3 or shape[0] < 1 or shape[0] > MAX_AIRCRAFT:
+            raise InputError("start_pos", f"start_pos must be a list of N positions [x, y, z] with "
+                                          f"1 <= N <= {MAX_AIRCRAFT}, got shape {tuple(shape)}")
+        n = shape[0]
+        set_("start_pos", _as_array("start_pos", start, n, 3, broadcast=False))
+        set_("goal_pos", _as_array("goal_pos", self.goal_pos, n, 3, broadcast=False))
+        set_("start_heading", _as_array("start_heading", self.start_heading, n, max_magnitude=MAX_HEADING))
+        set_("goal_heading", _as_array("goal_heading", self.goal_heading, n, max_magnitude=MAX_HEADING))
+        set_("sep_h", _as_array("sep_h", self.sep_h, n, min_value=0.0, min_open=True))
+        set_("sep_v", _as_array("sep_v", self.sep_v, n, min_value=0.0, min_open=True))
         if not isinstance(self.limits, AircraftLimits) or self.limits.n != n:
-            raise ValueError(f"limits must be AircraftLimits for N = {n} aircraft")
+            raise InputError("limits", f"limits must be AircraftLimits for N = {n} aircraft")
         if not isinstance(self.workspace, Workspace):
-            raise ValueError("workspace must be a Workspace")
-        if self.units not in UNIT_SYSTEMS:
-            raise ValueError(f"units must be one of {UNIT_SYSTEMS}, got {self.units!r}")
+            raise InputError("workspace", f"workspace must be a Workspace, got {describe(self.workspace)}")
         for name in ("lookahead", "dt", "target_radius", "arrival_radius", "sensing_radius"):
-            v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-            set_(name, float(v))
-        if not (math.isfinite(self.arrival_heading_tol) and 0 < self.arrival_heading_tol <= math.pi):
-            raise ValueError(f"arrival_heading_tol must be in (0, pi] rad, got {self.arrival_heading_tol!r}")
-        if not isinstance(self.max_steps, (int, np.integer)) or self.max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {self.max_steps!r}")
-        if np.any(self.sep_h <= 0) or np.any(self.sep_v <= 0):
-            raise ValueError("sep_h and sep_v must be > 0")
-        inside = self.workspace.contains(self.start_pos)
-        if not np.all(inside):
-            raise ValueError(f"start_pos of aircraft {np.flatnonzero(~inside).tolist()} is outside the workspace")
-        inside = self.workspace.contains(self.goal_pos)
-        if not np.all(inside):
-            raise ValueError(f"goal_pos of aircraft {np.flatnonzero(~inside).tolist()} is outside the workspace")
-        if n > 1:
-            d = np.linalg.norm(self.start_pos[:, None, :] - self.start_pos[None, :, :], axis=-1)
-            contact = self.limits.radius[:, None] + self.limits.radius[None, :]
-            iu = np.triu_indices(n, 1)
-            bad = d[iu] <= contact[iu]
-            if np.any(bad):
-                k = int(np.flatnonzero(bad)[0])
-                raise ValueError(
-                    f"start_pos: aircraft {iu[0][k]} and {iu[1][k]} start in collision "
-                    f"(distance {d[iu][k]:.6g} <= r_i + r_j = {contact[iu][k]:.6g})"
-                )
+            set_(name, require_positive(name, getattr(self, name)))
+        set_("arrival_heading_tol", require_real("arrival_heading_tol", self.arrival_heading_tol, min_value=0.0,
+                                                 min_open=True, max_value=math.pi))
+        set_("max_steps", require_int("max_steps", self.max_steps, min_value=1))
+        self._check_physics()
+
+    def _check_physics(self) -> None:
+        """Bounds that relate fields to each other and to the workspace (vectorised, no N x N)."""
+        ws, lim, dt = self.workspace, self.limits, self.dt
+        L, H = float(ws.radius), ws.height
+        _first_bad("limits.radius", lim.radius >= min(L, H / 2), lim.radius,
+                   f"smaller than the workspace (< {min(L, H / 2):g})")
+        _first_bad("sep_h", self.sep_h > 2 * L, self.sep_h, f"<= the workspace diameter {2 * L:g}")
+        _first_bad("sep_v", self.sep_v > H, self.sep_v, f"<= the workspace height {H:g}")
+        step = np.maximum(lim.u_max, np.abs(lim.u_min)) * dt
+        if np.any(step > L):
+            k = int(np.flatnonzero(step > L)[0])
+            raise InputError("dt", f"dt * max(u_max, |u_min|) must be <= the workspace radius {L:g} (an aircraft "
+                                   f"may not cross the workspace in one substep); aircraft {k} has dt = {dt:g}, "
+                                   f"u_max = {lim.u_max[k]:g}, u_min = {lim.u_min[k]:g}")
+        turn = lim.omega_max * dt
+        if np.any(turn > math.pi):
+            k = int(np.flatnonzero(turn > math.pi)[0])
+            raise InputError("dt", f"dt * omega_max must be <= pi (half a turn per substep); aircraft {k} has "
+                                   f"dt = {dt:g}, omega_max = {lim.omega_max[k]:g}")
+        for name in ("target_radius", "arrival_radius"):
+            if getattr(self, name) >= L:
+                raise InputError(name, f"{name} must be < the workspace radius {L:g}, got {getattr(self, name)!r}")
+        if self.lookahead * float(np.max(lim.u_max)) > MAX_MAGNITUDE:
+            raise InputError("lookahead", f"lookahead * u_max must be <= {MAX_MAGNITUDE:g}, got lookahead = "
+                                          f"{self.lookahead!r}")
+        for key, pos in (("start_pos", self.start_pos), ("goal_pos", self.goal_pos)):
+            inside = ws.contains(pos)
+            if not np.all(inside):
+                k = int(np.flatnonzero(~inside)[0])
+                raise InputError(key, f"{key} of aircraft {k} ({pos[k].tolist()}) is outside the workspace "
+                                      f"({ws.shape} of radius {L:g} about {list(ws.center)})")
+        dist = np.linalg.norm(self.goal_pos - self.start_pos, axis=1)
+        reach = self.arrival_radius + step
+        if np.any(dist <= reach):
+            k = int(np.flatnonzero(dist <= reach)[0])
+            what = "equals its goal_pos" if dist[k] == 0 else f"is {dist[k]:.6g} from its goal"
+            raise InputError("goal_pos", f"goal_pos: aircraft {k}'s start {what}; a goal must lie farther than "
+                                         f"arrival_radius + one substep of flight ({reach[k]:.6g}) from the start, "
+                                         "or the aircraft arrives at once")
+        for key, pos, what in (("start_pos", self.start_pos, "start in collision"),
+                               ("goal_pos", self.goal_pos, "have goals closer than r_i + r_j (both cannot arrive)")):
+            hit = first_contact(pos, lim.radius)
+            if hit is not None:
+                i, j, d, c = hit
+                raise InputError(key, f"{key}: aircraft {i} and {j} {what} (distance {d:.6g} <= r_i + r_j = {c:.6g})")
 
     @property
     def n_aircraft(self) -> int:

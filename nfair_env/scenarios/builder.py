@@ -6,8 +6,27 @@ from typing import Any
 
 import numpy as np
 
-from .base import AircraftLimits, Scenario, Workspace
+from dataclasses import fields
+
+from ..validation import InputError, require_array, require_mapping
+from .base import MAX_AIRCRAFT, AircraftLimits, Scenario, Workspace
 from .defaults import frame_defaults
+
+_LIMIT_FIELDS = [f.name for f in fields(AircraftLimits)]
+
+
+def positions(name: str, value: Any) -> np.ndarray:
+    """(N, 3) finite float64 positions with 1 <= N <= MAX_AIRCRAFT (InputError otherwise)."""
+    if isinstance(value, np.ndarray):
+        shape = value.shape
+    elif isinstance(value, (list, tuple)):
+        shape = (len(value), len(value[0]) if value and isinstance(value[0], (list, tuple)) else -1)
+    else:
+        shape = ()
+    if len(shape) != 2 or shape[1] != 3 or not 1 <= shape[0] <= MAX_AIRCRAFT:
+        raise InputError(name, f"{name} must be a list of N positions [x, y, z] with 1 <= N <= {MAX_AIRCRAFT}, "
+                               f"got {'shape ' + str(tuple(shape)) if shape else type(value).__name__}")
+    return require_array(name, value, (shape[0], 3), broadcast=False)
 
 _SCENARIO_KEYS = {
     "sep_h", "sep_v", "lookahead", "dt", "max_steps", "target_radius", "arrival_radius",
@@ -39,12 +58,14 @@ def build_scenario(
     """
     unknown = set(overrides) - _SCENARIO_KEYS
     if unknown:
-        raise ValueError(f"unknown scenario options {sorted(unknown)}; allowed: {sorted(_SCENARIO_KEYS)}")
+        raise InputError("scenario", f"unknown scenario options {sorted(unknown)}; allowed: {sorted(_SCENARIO_KEYS)}")
     d = frame_defaults(units)
-    start_pos = np.asarray(start_pos, dtype=float)
-    goal_pos = np.asarray(goal_pos, dtype=float)
+    start_pos = positions("start_pos", start_pos)
     n = start_pos.shape[0]
+    goal_pos = require_array("goal_pos", goal_pos, (n, 3), broadcast=False)
     bearing = np.arctan2(goal_pos[:, 1] - start_pos[:, 1], goal_pos[:, 0] - start_pos[:, 0])
+    if limits is not None:
+        limits = require_mapping("limits", limits, allowed_keys=_LIMIT_FIELDS)
     lim = {**d.pop("limits"), **(limits or {})}
     d.update(overrides)
     return Scenario(
@@ -55,6 +76,6 @@ def build_scenario(
         goal_heading=bearing if goal_heading is None else goal_heading,
         limits=AircraftLimits.broadcast(n, **lim),
         workspace=workspace,
-        max_steps=int(max_steps),
+        max_steps=max_steps,
         **d,
     )

@@ -6,7 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from .base import Scenario, Workspace
+from ..validation import require_choice, require_int
+from .base import MAX_AIRCRAFT, Scenario, Workspace
 from .builder import build_scenario
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM
 
@@ -20,15 +21,12 @@ def circle(
     altitude, so antipodal partners meet at different altitudes. Deterministic (``rng``
     unused).
     """
-    if not isinstance(n_aircraft, (int, np.integer)) or n_aircraft < 2:
-        raise ValueError(f"n_aircraft must be an integer >= 2, got {n_aircraft!r}")
-    if units == "normalised":
+    n_aircraft = require_int("n_aircraft", n_aircraft, min_value=2, max_value=MAX_AIRCRAFT)
+    if require_choice("units", units, ("normalised", "si")) == "normalised":
         radius, z0, dz, ws, steps = 0.6, 0.0, 0.1, Workspace("sphere", (0, 0, 0), 1.0), 8000
-    elif units == "si":
+    else:
         radius, z0, dz = 40 * NM, ATC_CRUISE_Z, 1500 * FT
         ws, steps = Workspace("cylinder", (0, 0, 0), 60 * NM, ATC_Z_MIN, ATC_Z_MAX), 2000
-    else:
-        raise ValueError(f"units must be 'normalised' or 'si', got {units!r}")
     theta = 2 * np.pi * np.arange(n_aircraft) / n_aircraft
     z = z0 + dz * np.sin(3 * theta)
     start = np.stack([radius * np.cos(theta), radius * np.sin(theta), z], axis=-1)

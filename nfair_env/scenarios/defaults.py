@@ -60,12 +60,9 @@ ATC_CRUISE_Z = 300 * FL
 
 def frame_defaults(units: str) -> dict[str, Any]:
     """The default fleet/frame parameters for ``units`` in {"normalised", "si"} (a copy)."""
-    if units == "normalised":
-        src = NORMALISED
-    elif units == "si":
-        src = ATC
-    else:
-        raise ValueError(f"units must be 'normalised' or 'si', got {units!r}")
+    from ..validation import require_choice
+
+    src = NORMALISED if require_choice("units", units, ("normalised", "si")) == "normalised" else ATC
     out = dict(src)
     out["limits"] = dict(src["limits"])
     return out

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from ..validation import require_choice, require_real
 from .base import Scenario, Workspace
 from .builder import build_scenario
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, NM
@@ -13,12 +14,10 @@ from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, NM
 
 def _frame(units: str) -> tuple[float, float, Workspace, int]:
     """(half-distance, cruise z, workspace, max_steps) for the frame."""
-    if units == "normalised":
+    if require_choice("units", units, ("normalised", "si")) == "normalised":
         return 0.6, 0.0, Workspace("sphere", (0, 0, 0), 1.0), 6000
-    if units == "si":
-        half = 40 * NM
-        return half, ATC_CRUISE_Z, Workspace("cylinder", (0, 0, 0), 60 * NM, ATC_Z_MIN, ATC_Z_MAX), 1500
-    raise ValueError(f"units must be 'normalised' or 'si', got {units!r}")
+    half = 40 * NM
+    return half, ATC_CRUISE_Z, Workspace("cylinder", (0, 0, 0), 60 * NM, ATC_Z_MIN, ATC_Z_MAX), 1500
 
 
 #: Relative offset that breaks the exact mirror symmetry of the encounters. A perfectly
@@ -51,8 +50,7 @@ def crossing(
     the separation minimum).
     """
     half, z, ws, steps = _frame(units)
-    if not 0 < angle_deg < 180:
-        raise ValueError(f"angle_deg must be in (0, 180), got {angle_deg!r}")
+    angle_deg = require_real("angle_deg", angle_deg, min_value=0.0, max_value=180.0, min_open=True, max_open=True)
     a = np.deg2rad(angle_deg)
     d1 = np.array([1.0, 0.0])
     d2 = np.array([np.cos(a), np.sin(a)])

@@ -19,79 +19,113 @@ from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from .base import Scenario, Workspace
+from ..validation import InputError, describe, json_depth_ok, require_choice, require_mapping
+from .base import UNIT_SYSTEMS, AircraftLimits, Scenario, Workspace
 from .builder import build_scenario
 
+#: max_steps of a scenario file that gives none.
+DEFAULT_MAX_STEPS = 10000
+
 _ALLOWED = {f.name for f in fields(Scenario)}
+_WORKSPACE_FIELDS = [f.name for f in fields(Workspace)]
+_LIMIT_FIELDS = [f.name for f in fields(AircraftLimits)]
+#: Largest scenario file read (bytes): 10,000 aircraft take about 2 MB.
+MAX_FILE_BYTES = 256 * 2**20
+#: Deepest nesting of JSON containers accepted (a scenario needs 3).
+MAX_JSON_DEPTH = 32
+
+
+def parse_json_text(text: str, source: str) -> Any:
+    """JSON with bounded nesting; ValueError naming ``source``.
+
+    ``NaN``/``Infinity`` parse as floats, so that the field they stand in is named when it
+    rejects them (every field requires finite numbers).
+    """
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(source, f"{source}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise InputError(source, f"{source}: JSON nested too deeply (at most {MAX_JSON_DEPTH} levels)") from None
+    if not json_depth_ok(data, MAX_JSON_DEPTH):
+        raise InputError(source, f"{source}: JSON nested too deeply (at most {MAX_JSON_DEPTH} levels)")
+    return data
 
 
 def scenario_from_dict(data: Any, source: str = "scenario") -> Scenario:
     """Build a validated :class:`Scenario` from a JSON-like dict.
 
     Raises:
-        ValueError: naming the field, for missing, unknown, mistyped or impossible values.
+        ValueError: (an :class:`~nfair_env.validation.InputError`) naming the source and
+            the field, for missing, unknown, mistyped or impossible values.
     """
+    try:
+        return _from_dict(data, source)
+    except InputError as exc:
+        raise InputError(exc.field, f"{source}: {exc}") from None
+    except RecursionError:
+        raise InputError(source, f"{source}: nested too deeply") from None
+
+
+def _from_dict(data: Any, source: str) -> Scenario:
     if not isinstance(data, dict):
-        raise ValueError(f"{source}: top level must be a JSON object, got {type(data).__name__}")
+        raise InputError("scenario", f"the top level must be a JSON object, got {describe(data)}")
+    if not all(isinstance(k, str) for k in data):
+        raise InputError("scenario", "field names must be strings")
     unknown = set(data) - _ALLOWED
     if unknown:
-        raise ValueError(f"{source}: unknown fields {sorted(unknown)}; allowed: {sorted(_ALLOWED)}")
+        raise InputError("scenario", f"unknown fields {sorted(unknown)}; allowed: {sorted(_ALLOWED)}")
     for key in ("start_pos", "goal_pos", "units"):
         if key not in data:
-            raise ValueError(f"{source}: missing required field {key!r}")
+            raise InputError(key, f"missing required field {key!r}")
+    nulls = sorted(k for k, v in data.items() if v is None)
+    if nulls:
+        raise InputError(nulls[0], f"{nulls[0]} is null; give a value or omit the field to use its default")
     d = dict(data)
-    try:
-        start = np.asarray(d.pop("start_pos"), dtype=float)
-        goal = np.asarray(d.pop("goal_pos"), dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{source}: start_pos/goal_pos must be (N, 3) lists of numbers") from exc
-    if start.ndim != 2 or start.shape[1:] != (3,) or start.shape[0] < 1:
-        raise ValueError(f"{source}: start_pos must have shape (N, 3), got {start.shape}")
-    if goal.shape != start.shape:
-        raise ValueError(f"{source}: goal_pos must have shape {start.shape} like start_pos, got {goal.shape}")
-    units = d.pop("units")
+    units = require_choice("units", d.pop("units"), UNIT_SYSTEMS)
     ws = d.pop("workspace", None)
     if ws is None:
-        workspace = Workspace("sphere", (0, 0, 0), 1.0) if units == "normalised" else None
-        if workspace is None:
-            raise ValueError(f"{source}: 'workspace' is required for units 'si'")
+        if units != "normalised":
+            raise InputError("workspace", "'workspace' is required for units 'si' (the normalised frame's default "
+                                          "is the unit sphere)")
+        workspace = Workspace("sphere", (0, 0, 0), 1.0)
     else:
-        if not isinstance(ws, dict):
-            raise ValueError(f"{source}: workspace must be an object")
-        bad = set(ws) - {f.name for f in fields(Workspace)}
-        if bad:
-            raise ValueError(f"{source}: workspace has unknown fields {sorted(bad)}")
-        try:
-            workspace = Workspace(**ws)
-        except TypeError as exc:
-            raise ValueError(f"{source}: workspace: {exc}") from exc
+        workspace = Workspace(**require_mapping("workspace", ws, allowed_keys=_WORKSPACE_FIELDS))
     limits = d.pop("limits", None)
-    if limits is not None and not isinstance(limits, dict):
-        raise ValueError(f"{source}: limits must be an object")
+    if limits is not None:
+        limits = require_mapping("limits", limits, allowed_keys=_LIMIT_FIELDS)
     name = d.pop("name", Path(source).stem if source != "scenario" else "custom")
-    max_steps = d.pop("max_steps", 10000)
-    if isinstance(max_steps, float) and max_steps.is_integer():
-        max_steps = int(max_steps)
-    kw = {}
-    for key in ("start_heading", "goal_heading"):
-        if key in d:
-            kw[key] = np.asarray(d.pop(key), dtype=float)
-    try:
-        return build_scenario(name, start, goal, units, workspace, max_steps, limits=limits, **kw, **d)
-    except ValueError as exc:
-        raise ValueError(f"{source}: {exc}") from exc
+    max_steps = d.pop("max_steps", DEFAULT_MAX_STEPS)
+    return build_scenario(name, d.pop("start_pos"), d.pop("goal_pos"), units, workspace, max_steps, limits=limits,
+                          **d)
 
 
 def load_scenario(path: str | os.PathLike) -> Scenario:
-    """Load and validate a scenario JSON file (errors name the file and the field)."""
+    """Load and validate a scenario JSON file (errors name the file and the field).
+
+    Raises:
+        ValueError: (an :class:`~nfair_env.validation.InputError`) for a missing file, a
+            directory, an unreadable, non-UTF-8, oversized or invalid JSON file, or a bad
+            scenario.
+    """
     p = Path(path)
+    if not p.exists():
+        raise InputError("path", f"{p}: no such scenario file")
+    if p.is_dir():
+        raise InputError("path", f"{p}: is a directory, not a scenario JSON file")
     try:
-        data = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{p}: not valid JSON ({exc})") from exc
-    return scenario_from_dict(data, source=str(p))
+        size = p.stat().st_size
+        if size > MAX_FILE_BYTES:
+            raise InputError("path", f"{p}: {size} bytes, larger than the {MAX_FILE_BYTES} allowed for a scenario")
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputError("path", f"{p}: cannot read ({exc.strerror or exc})") from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError("path", f"{p}: not UTF-8 text (byte {exc.start}: {exc.reason}); scenario files are "
+                                 "UTF-8 JSON") from None
+    return scenario_from_dict(parse_json_text(text, str(p)), source=str(p))
 
 
 def save_scenario(scenario: Scenario, path: str | os.PathLike) -> None:

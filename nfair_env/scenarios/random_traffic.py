@@ -6,7 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from .base import Scenario, Workspace
+from ..validation import InputError, describe, require_array, require_int, require_positive, require_real
+from .base import MAX_AIRCRAFT, Scenario, Workspace
 from .builder import build_scenario
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM, frame_defaults
 
@@ -42,7 +43,7 @@ def random_traffic(
 
     Normalised frame: starts on a ring of radius 0.5-0.7, z in [-0.3, 0.3], goals roughly
     opposite (as NF_SPEC §9's random batches), goals at least ``sensing_radius / 2`` apart.
-    ``density`` is unused there.
+    ``density`` applies to ATC units only (an error in the normalised frame).
 
     ATC units: a square box of side sqrt(N / density) NM (``density`` in aircraft per
     10,000 NM^2, default 10), random tracks, routes of max(40 NM, 0.8 side), altitudes
@@ -54,21 +55,23 @@ def random_traffic(
     Raises:
         ValueError: bad arguments, or no valid draw within MAX_TRIES attempts.
     """
-    if not isinstance(n_aircraft, (int, np.integer)) or n_aircraft < 2:
-        raise ValueError(f"n_aircraft must be an integer >= 2, got {n_aircraft!r}")
-    if not min_start_sep >= 1.0:
-        raise ValueError(f"min_start_sep must be >= 1 (no LoS at t = 0), got {min_start_sep!r}")
+    n_aircraft = require_int("n_aircraft", n_aircraft, min_value=2, max_value=MAX_AIRCRAFT)
+    min_start_sep = require_real("min_start_sep", min_start_sep, min_value=1.0, max_value=100.0)
     d = frame_defaults(units)
-    sh, sv = float(overrides.get("sep_h", d["sep_h"])), float(overrides.get("sep_v", d["sep_v"]))
+    # the draw uses one (the largest) protected zone; per-aircraft values are checked by Scenario
+    sh = float(np.max(require_array("sep_h", overrides.get("sep_h", d["sep_h"]), (n_aircraft,),
+                                    min_value=0.0, min_open=True)))
+    sv = float(np.max(require_array("sep_v", overrides.get("sep_v", d["sep_v"]), (n_aircraft,),
+                                    min_value=0.0, min_open=True)))
     speed = float(d["limits"]["u_desired"])
     if units == "normalised":
+        if density is not None:
+            raise InputError("density", f"density applies to units 'si' only, got {describe(density)}")
         ws = Workspace("sphere", (0, 0, 0), 1.0)
-        min_goal_gap = float(overrides.get("sensing_radius", d["sensing_radius"])) / 2
+        min_goal_gap = require_positive("sensing_radius", overrides.get("sensing_radius", d["sensing_radius"])) / 2
         steps = 10000
     else:
-        density = 10.0 if density is None else float(density)
-        if not density > 0:
-            raise ValueError(f"density must be > 0 (aircraft per 10,000 NM^2), got {density!r}")
+        density = require_positive("density", 10.0 if density is None else density, max_value=1e6)
         side = np.sqrt(n_aircraft / density) * 100 * NM
         route = max(40 * NM, 0.8 * side)
         ws = Workspace("cylinder", (0, 0, 0), side / np.sqrt(2) + route + 10 * NM, ATC_Z_MIN, ATC_Z_MAX)
