@@ -7,7 +7,33 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Callable, Iterator
+
+#: Test hook: called as ``hook(stage, final_path)`` with stage "before_replace" (the
+#: temporary file is complete, the rename not done) and "after_replace" by every atomic
+#: write. Crash tests use it to kill a process at exactly these moments.
+_WRITE_HOOK: Callable[[str, Path], None] | None = None
+
+
+def set_write_hook(hook: Callable[[str, Path], None] | None) -> Callable[[str, Path], None] | None:
+    """Install ``hook`` (or None) for :func:`atomic_path`; returns the previous one (tests only)."""
+    global _WRITE_HOOK
+    old, _WRITE_HOOK = _WRITE_HOOK, hook
+    return old
+
+
+def _call_hook(stage: str, path: Path) -> None:
+    if _WRITE_HOOK is not None:
+        _WRITE_HOOK(stage, path)
+
+
+def fsync_file(path: str | os.PathLike) -> None:
+    """Flush a written file's data to disk (before it is renamed into place)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 @contextlib.contextmanager
@@ -24,11 +50,13 @@ def atomic_path(path: str | os.PathLike, suffix: str = ".tmp") -> Iterator[Path]
     try:
         yield Path(tmp)
         os.chmod(tmp, 0o644)
+        _call_hook("before_replace", p)
         os.replace(tmp, p)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
+    _call_hook("after_replace", p)
 
 
 def write_text_atomic(path: str | os.PathLike, text: str) -> Path:

@@ -15,6 +15,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from .options import MAX_SEED, int_at_least
+
 
 def _scenario_options(args: argparse.Namespace) -> dict:
     opts = {}
@@ -32,14 +34,19 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
 
     from .evaluate import evaluate_suite
 
-    env_kwargs = {"substeps": args.substeps} if args.substeps else {}
+    env_kwargs = {"substeps": args.substeps} if args.substeps is not None else {}
     if args.suite:
-        if args.scenario or args.n_aircraft or args.scenario_options:
+        if args.scenario or args.n_aircraft is not None or args.scenario_options:
             raise ValueError("give either --suite or --scenario (with its options), not both")
+        if args.episodes is not None or args.seed is not None:
+            raise ValueError("--episodes and --seed do not apply to --suite (a suite fixes its seeds; "
+                             "--max-episodes limits them)")
         res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes)
     else:
-        res = evaluate(args.policy, args.scenario or "paper5", args.episodes, args.seed, args.out,
-                       _scenario_options(args), env_kwargs)
+        if args.max_episodes is not None:
+            raise ValueError("--max-episodes applies to --suite only (use --episodes)")
+        res = evaluate(args.policy, args.scenario or "paper5", 10 if args.episodes is None else args.episodes,
+                       0 if args.seed is None else args.seed, args.out, _scenario_options(args), env_kwargs)
     print(format_table([res]))
     extra = {k: v for k, v in res["summary"].items() if k.startswith("policy.")}
     if extra:
@@ -101,25 +108,32 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
+    p.add_argument("--debug", action="store_true", help="show tracebacks for user errors too")
     sub = p.add_subparsers(dest="command", required=True)
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="show tracebacks for user errors too")
+    _add = sub.add_parser
+    sub.add_parser = lambda *a, **k: _add(*a, parents=[common], **k)  # every subcommand takes --debug
 
     e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
     e.add_argument("--policy", required=True, help="nf | nf-forward | direct | path to a saved model.zip")
     e.add_argument("--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)")
     e.add_argument("--suite", default=None, help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)")
-    e.add_argument("--max-episodes", type=int, default=None, help="with --suite: at most this many seeds per entry")
-    e.add_argument("--n-aircraft", type=int, default=None, help="for circle/random families")
+    e.add_argument("--max-episodes", type=int_at_least(1), default=None,
+                   help="with --suite: at most this many seeds per entry")
+    e.add_argument("--n-aircraft", type=int_at_least(1), default=None, help="for circle/random families")
     e.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"density": 20}\'')
-    e.add_argument("--substeps", type=int, default=None, help="integration substeps per env step")
-    e.add_argument("--episodes", type=int, default=10)
-    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--substeps", type=int_at_least(1), default=None, help="integration substeps per env step")
+    e.add_argument("--episodes", type=int_at_least(1, 10**6), default=None, help="episodes (default 10)")
+    e.add_argument("--seed", type=int_at_least(0, MAX_SEED), default=None, help="first seed (default 0)")
     e.add_argument("--out", default=None, help="directory for results.json")
     e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("reproduce", help="reproduce the seed paper's section VI (figures + claims table)")
     r.add_argument("what", choices=["paper"])
     r.add_argument("--out", required=True)
-    r.add_argument("--max-steps", type=int, default=10000)
+    r.add_argument("--max-steps", type=int_at_least(1), default=10000)
     r.set_defaults(func=cmd_reproduce)
 
     t = sub.add_parser("train", help="train a PPO/SAC policy (optionally residual on NF)")
@@ -147,18 +161,55 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _check_out(args: argparse.Namespace) -> None:
+    """``--out`` must be a directory or not exist yet (checked before any work is done)."""
+    out = getattr(args, "out", None)
+    if out is None:
+        return
+    p = Path(out)
+    if p.exists() and not p.is_dir():
+        raise ValueError(f"--out {out}: exists and is not a directory")
+    for parent in p.parents:  # the first existing ancestor must be a directory
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"--out {out}: {parent} is not a directory")
+            break
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 def main(argv: list[str] | None = None) -> int:
+    """Run the command line; returns the exit status.
+
+    User errors (a bad option value, file or scenario: ``ValueError``; an unreadable or
+    unwritable path: ``OSError``) print one line on stderr and return 2 (argparse's
+    convention). Anything else is a bug and propagates with its traceback; ``--debug``
+    shows the traceback of user errors too. Ctrl-C returns 130.
+    """
     parser = build_parser()
-    args, unknown = parser.parse_known_args(argv)
-    if unknown and not getattr(args, "_import_error", None):
-        parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    try:  # argparse reports bad options with its usage line and exits 2 (0 for --help)
+        args, unknown = parser.parse_known_args(argv)
+        if unknown and not getattr(args, "_import_error", None):
+            parser.error(f"unrecognized arguments: {' '.join(unknown)}")
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else 2
     if getattr(args, "_import_error", None):
         raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 'nfair-env[train]' ({args._import_error})")
     try:
+        _check_out(args)
         return int(args.func(args) or 0)
-    except ValueError as exc:
-        print(f"nfair {args.command}: error: {exc}", file=sys.stderr)
+    except (ValueError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"nfair {args.command}: error: {_one_line(exc)}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        if args.debug:
+            raise
+        print(f"nfair {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

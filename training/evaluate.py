@@ -131,8 +131,10 @@ def evaluate(
     """
     import nfair_env
 
-    if not isinstance(episodes, int) or episodes < 1:
-        raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    from nfair_env.validation import require_int
+
+    require_int("episodes", episodes, min_value=1)
+    require_int("seed", seed, min_value=0, max_value=2**32 - 1 - episodes)
     policy = make_policy(policy_spec)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
     env = nfair_env.parallel_env(scenario=scenario, **env_kwargs, **(scenario_options or {}))
@@ -169,6 +171,9 @@ def evaluate_suite(
 
     from .suites import get_suite
 
+    from nfair_env.validation import require_int
+
+    require_int("max_episodes", max_episodes, min_value=1, allow_none=True)
     entries = get_suite(suite)
     policy = make_policy(policy_spec)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}

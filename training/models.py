@@ -4,8 +4,10 @@ A saved model is an SB3 zip plus a JSON sidecar with the same stem (``DIR/model.
 ``DIR/model.json``, ``DIR/checkpoints/step_<n>.zip`` + ``step_<n>.json``). The sidecar holds
 what is needed to rebuild the policy: ``algo`` ("ppo"/"sac"), ``residual``, ``scale``,
 ``obs_includes_nf_action``, ``safety_sep``, ``safety_case2``, ``reference`` (the reference policy spec),
-``scenario``, ``env_kwargs``, ``num_timesteps`` and the training settings. Both files are
-written atomically (temporary file, then ``os.replace``).
+``scenario``, ``env_kwargs``, ``num_timesteps`` and the training settings. The same dict is
+also stored inside the zip (``nfair_meta.json``), so a zip is complete on its own: a run
+killed between writing the zip and its sidecar leaves a loadable model. Both files are
+written atomically (temporary file, fsync, then ``os.replace``).
 
 >>> from training.models import load_policy
 >>> policy = load_policy("runs/ppo")          # a run directory, or a .zip path
@@ -18,16 +20,23 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
+import warnings
+import zipfile
+import zlib
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from nfair_env.fileio import atomic_path, json_default, write_text_atomic
+from nfair_env.fileio import atomic_path, fsync_file, json_default, write_text_atomic
+from nfair_env.validation import InputError
 
 from .residual import compose_actions, make_reference_policy, override_mask, reference_actions
 
 SIDECAR_FORMAT = 1
+#: Name of the metadata copy stored inside each model zip.
+META_NAME = "nfair_meta.json"
 ALGOS = ("ppo", "sac")
 
 
@@ -47,28 +56,111 @@ def sidecar_path(zip_path: str | os.PathLike) -> Path:
     return p.with_suffix(".json")
 
 
-def save_model(model: Any, zip_path: str | os.PathLike, meta: dict[str, Any]) -> Path:
-    """Save ``model`` to ``zip_path`` and its sidecar, both atomically.
+class IncompleteModelError(InputError, FileNotFoundError):
+    """A model zip without its metadata (no embedded copy, no sidecar): e.g. a run killed
+    while saving with an older version. A ValueError and a FileNotFoundError."""
 
-    ``meta["num_timesteps"]`` is set from the model. Returns the zip path.
+    def __init__(self, message: str) -> None:
+        InputError.__init__(self, "model", message)
+
+
+def _meta_text(meta: dict[str, Any]) -> str:
+    return json.dumps(meta, indent=2, sort_keys=True, default=json_default)
+
+
+def save_model(model: Any, zip_path: str | os.PathLike, meta: dict[str, Any],
+               num_timesteps: int | None = None) -> Path:
+    """Save ``model`` to ``zip_path`` with its metadata, crash-safely.
+
+    The metadata goes twice: into the zip itself (``nfair_meta.json``, next to SB3's files)
+    and into the sidecar ``.json``. The zip is complete, metadata included, before it is
+    renamed into place, so a zip that is visible is always loadable; the sidecar follows
+    (a kill between the two renames leaves a zip whose sidecar is missing or older, which
+    :func:`read_sidecar` tolerates: the embedded copy wins).
+
+    Args:
+        model: the SB3 model. zip_path: destination (``.zip`` appended if missing).
+        meta: the sidecar dict. num_timesteps: the timesteps to record (default the
+            model's ``num_timesteps``; the trainer passes the count of steps trained on).
+
+    Returns:
+        The zip path.
     """
     zip_path = Path(zip_path)
     if zip_path.suffix != ".zip":
         zip_path = zip_path.with_name(zip_path.name + ".zip")
+    n = int(model.num_timesteps if num_timesteps is None else num_timesteps)
+    meta = {**meta, "format": SIDECAR_FORMAT, "num_timesteps": n}
+    text = _meta_text(meta)
     with atomic_path(zip_path, suffix=".tmp.zip") as tmp:
         model.save(str(tmp))
-    meta = {**meta, "format": SIDECAR_FORMAT, "num_timesteps": int(model.num_timesteps)}
-    write_text_atomic(sidecar_path(zip_path), json.dumps(meta, indent=2, sort_keys=True, default=json_default))
+        with zipfile.ZipFile(tmp, "a") as zf:
+            zf.writestr(META_NAME, text)
+        fsync_file(tmp)
+    write_text_atomic(sidecar_path(zip_path), text)
     return zip_path
 
 
-def read_sidecar(zip_path: str | os.PathLike) -> dict[str, Any]:
-    """The sidecar dict of a model zip (raises FileNotFoundError naming the file)."""
+def embedded_meta(zip_path: str | os.PathLike) -> dict[str, Any] | None:
+    """The metadata stored inside a model zip (None for zips saved without it).
+
+    Raises:
+        ValueError: the file is not a readable zip, or its metadata is not JSON.
+    """
+    try:
+        with zipfile.ZipFile(zip_path) as zf:
+            if META_NAME not in zf.namelist():
+                return None
+            text = zf.read(META_NAME).decode("utf-8")
+    except (zipfile.BadZipFile, OSError, EOFError, UnicodeDecodeError, zlib.error) as exc:
+        raise InputError("model", f"{zip_path}: not a readable model zip ({exc})") from None
+    return _parse_meta(text, f"{zip_path}:{META_NAME}")
+
+
+def _parse_meta(text: str, where: str) -> dict[str, Any]:
+    try:
+        meta = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise InputError("model", f"{where}: model metadata is not valid JSON ({exc})") from None
+    if not isinstance(meta, dict) or meta.get("algo") not in ALGOS:
+        raise InputError("model", f"{where}: model metadata must be an object with algo in {ALGOS}")
+    return meta
+
+
+def read_sidecar(zip_path: str | os.PathLike, warn: bool = True) -> dict[str, Any]:
+    """The metadata of a model zip: the copy inside the zip, else the sidecar file.
+
+    A missing sidecar next to a zip that holds its metadata is reported (a warning) and
+    tolerated; a sidecar that disagrees with the embedded copy is ignored (reported).
+
+    Raises:
+        IncompleteModelError: neither copy exists (a ValueError and FileNotFoundError).
+        ValueError: an unreadable zip or metadata that is not valid JSON.
+    """
+    inner = embedded_meta(zip_path)
     p = sidecar_path(zip_path)
+    if inner is not None:
+        if warn and not p.is_file():
+            warnings.warn(f"{zip_path}: sidecar {p.name} missing (interrupted save?); using the metadata inside "
+                          "the zip", stacklevel=2)
+        return inner
     if not p.is_file():
-        raise FileNotFoundError(f"no sidecar {p} next to {zip_path} (models must be saved by training.train)")
-    with open(p) as f:
-        return json.load(f)
+        raise IncompleteModelError(f"{zip_path}: incomplete model, no sidecar {p.name} and no metadata inside the "
+                                   "zip (interrupted save, or not saved by nfair train)")
+    try:
+        text = p.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError("model", f"{p}: cannot read the sidecar ({exc})") from None
+    return _parse_meta(text, str(p))
+
+
+def is_complete_model(zip_path: str | os.PathLike) -> bool:
+    """True if ``zip_path`` is a readable zip with metadata (embedded or in its sidecar)."""
+    try:
+        read_sidecar(zip_path, warn=False)
+        return True
+    except ValueError:
+        return False
 
 
 def resolve_model_path(path: str | os.PathLike) -> Path:
@@ -79,8 +171,15 @@ def resolve_model_path(path: str | os.PathLike) -> Path:
     elif p.suffix != ".zip" and not p.exists():
         p = p.with_name(p.name + ".zip")
     if not p.is_file():
-        raise FileNotFoundError(f"no saved model at {path} (looked for {p})")
+        raise ModelNotFoundError(f"no saved model at {path} (looked for {p})")
     return p
+
+
+class ModelNotFoundError(InputError, FileNotFoundError):
+    """No model file at the given path (a ValueError and a FileNotFoundError)."""
+
+    def __init__(self, message: str) -> None:
+        InputError.__init__(self, "model", message)
 
 
 def scenario_from_meta(meta: dict[str, Any]):
@@ -174,5 +273,9 @@ def load_policy(path: str | os.PathLike, reference: Any = None, device: str = "c
         torch.set_num_threads(int(num_threads))
     zip_path = resolve_model_path(path)
     meta = read_sidecar(zip_path)
-    model = algo_class(meta["algo"]).load(str(zip_path), device=device)
+    try:
+        model = algo_class(meta["algo"]).load(str(zip_path), device=device)
+    except (zipfile.BadZipFile, AssertionError, KeyError, EOFError, ValueError, RuntimeError, TypeError,
+            pickle.UnpicklingError, OSError, zlib.error) as exc:
+        raise InputError("model", f"{zip_path}: cannot load the SB3 model ({type(exc).__name__}: {exc})") from None
     return LearnedPolicy(model, meta, reference=reference)

@@ -25,9 +25,11 @@ def load_results(paths: list[str | Path]) -> list[dict[str, Any]]:
             p = p / "results.json"
         try:
             r = json.loads(p.read_text())
-        except (OSError, json.JSONDecodeError) as exc:
+        except (OSError, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
             raise ValueError(f"{p}: cannot read results ({exc})") from exc
-        if not isinstance(r, dict) or "summary" not in r or "policy" not in r:
+        if not (isinstance(r, dict) and isinstance(r.get("summary"), dict) and isinstance(r.get("policy"), str)
+                and isinstance(r.get("scenario"), str) and isinstance(r.get("seeds"), list) and len(r["seeds"]) == 2
+                and all(isinstance(v, dict) for v in r["summary"].values())):
             raise ValueError(f"{p}: not a results.json written by `nfair evaluate`")
         r["_path"] = str(p)
         out.append(r)
@@ -82,6 +84,9 @@ def plot_scoreboard(results: list[dict[str, Any]], path: str | Path) -> Path:
 def scoreboard(paths: list[str | Path], out_dir: str | Path, baseline: str = "nf") -> str:
     """Markdown scoreboard of ``paths`` (also written to OUT/scoreboard.md, plot to OUT/scoreboard.png)."""
     results = load_results(paths)
+    policies = sorted({r["policy"] for r in results})
+    if baseline not in policies:
+        raise ValueError(f"--baseline {baseline!r} is not among the results' policies {policies}")
     results.sort(key=lambda r: (r["scenario"], r["policy"] != baseline, r["policy"]))
     md = "\n".join([format_table(results, TABLE_METRICS), *_delta_rows(results, baseline)])
     out = Path(out_dir)

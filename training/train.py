@@ -26,10 +26,13 @@ Defaults for this env: ``substeps=10`` (a decision every 10 s in ATC units), sce
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import re
+import signal
+import threading
 import time
 import warnings
 from dataclasses import dataclass
@@ -38,8 +41,12 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from .models import LearnedPolicy, algo_class, read_sidecar, save_model
-from .options import json_object_option
+from nfair_env.fileio import atomic_path, fsync_file
+from nfair_env.validation import (InputError, require_bool, require_choice, require_int, require_mapping,
+                                  require_positive, require_real)
+
+from .models import ALGOS, LearnedPolicy, algo_class, is_complete_model, read_sidecar, save_model
+from .options import MAX_SEED, int_at_least, json_object_option, positive_float, validate_algo_kwargs
 from .residual import (DEFAULT_LOG_STD, DEFAULT_SCALE, ResidualHook, init_residual_model, make_reference_policy,
                        resolve_reference_spec)
 from .vec_env import NfairVecEnv
@@ -165,7 +172,9 @@ def _callbacks():
             self.next_at = 0
 
         def _init_callback(self) -> None:
-            self.next_at = (self.num_timesteps // self.every + 1) * self.every
+            # the model's count, not the callback's (still 0 here): a resumed run must not
+            # fire at once for the steps done before the interruption
+            self.next_at = (int(self.model.num_timesteps) // self.every + 1) * self.every
 
         def _maybe(self) -> None:
             if self.num_timesteps >= self.next_at:
@@ -188,6 +197,31 @@ def _callbacks():
 
         def fire(self) -> None:  # pragma: no cover - overridden
             raise NotImplementedError
+
+    class TrainedStepsCb(BaseCallback):
+        """Tracks how many timesteps the parameters have been trained on.
+
+        PPO collects a rollout, then trains on it: a rollout interrupted half-way was never
+        trained on, so the trained count is the count at the last rollout start. Off-policy
+        algorithms train as they go (their data is in the replay buffer): every step counts.
+        """
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.trained = 0
+
+        def _init_callback(self) -> None:
+            self.trained = int(self.model.num_timesteps)
+
+        def _on_rollout_start(self) -> None:
+            self.trained = int(self.model.num_timesteps)
+
+        def _on_step(self) -> bool:
+            from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+            if not isinstance(self.model, OnPolicyAlgorithm):
+                self.trained = int(self.model.num_timesteps)
+            return True
 
     class CheckpointCb(_Periodic):
         def __init__(self, every: int, saver) -> None:
@@ -239,7 +273,7 @@ def _callbacks():
         def _on_training_end(self) -> None:
             self.close()
 
-    return CheckpointCb, EvalCb, TqdmCb
+    return CheckpointCb, EvalCb, TqdmCb, TrainedStepsCb
 
 
 # ---------------------------------------------------------------------- env construction
@@ -266,26 +300,71 @@ def _scenario_meta(scenario: Any) -> dict[str, Any]:
     return {"scenario": str(scenario), "scenario_dict": None}
 
 
-def list_checkpoints(out_dir: str | os.PathLike) -> list[tuple[int, Path]]:
-    """(timesteps, path) of the checkpoints in ``out_dir/checkpoints``, oldest first."""
+def list_checkpoints(out_dir: str | os.PathLike, warn: bool = True) -> list[tuple[int, Path]]:
+    """(timesteps, path) of the complete checkpoints in ``out_dir/checkpoints``, oldest first.
+
+    Complete: a readable zip with its metadata (inside the zip or in the sidecar). Others
+    (a kill during a save by an older version, a truncated file) are skipped, with a warning.
+    """
     d = Path(out_dir) / "checkpoints"
     if not d.is_dir():
         return []
     found = []
     for p in d.iterdir():
         m = _CKPT_RE.match(p.name)
-        if m and p.with_suffix(".json").is_file():
+        if not m:
+            continue
+        if is_complete_model(p):
             found.append((int(m.group(1)), p))
+        elif warn:
+            warnings.warn(f"{p}: incomplete checkpoint (no metadata or unreadable zip), skipped", stacklevel=2)
     return sorted(found)
 
 
 def _latest_saved(out_dir: Path) -> Path | None:
-    """The checkpoint (or final model) with the most timesteps, or None."""
+    """The complete checkpoint (or final model) with the most timesteps, or None."""
     cands = [(n, p) for n, p in list_checkpoints(out_dir)]
     final = out_dir / "model.zip"
-    if final.is_file() and final.with_suffix(".json").is_file():
-        cands.append((int(read_sidecar(final).get("num_timesteps", 0)), final))
+    if final.is_file():
+        if is_complete_model(final):
+            cands.append((int(read_sidecar(final, warn=False).get("num_timesteps", 0)), final))
+        else:
+            warnings.warn(f"{final}: incomplete or unreadable model, skipped for --resume", stacklevel=2)
     return max(cands, key=lambda c: c[0])[1] if cands else None
+
+
+def _remove_stale_temporaries(out_dir: Path) -> None:
+    """Delete the temporary files of saves killed half-way (``.<name>.<random>.tmp*``)."""
+    for d in (out_dir, out_dir / "checkpoints"):
+        if d.is_dir():
+            for p in d.iterdir():
+                if p.name.startswith((".model.", ".step_", ".replay_buffer", ".best_model.")) and ".tmp" in p.name:
+                    with contextlib.suppress(OSError):
+                        p.unlink()
+
+
+def _replay_buffer_path(ckpt_dir: Path, timesteps: int) -> Path:
+    return ckpt_dir / f"replay_buffer_{int(timesteps)}.pkl"
+
+
+def _validate_train_args(**a: Any) -> None:
+    """ValueError naming the argument for every bad value :func:`train` would otherwise accept."""
+    require_int("timesteps", a["timesteps"], min_value=1, max_value=10**12)
+    require_int("seed", a["seed"], min_value=0, max_value=MAX_SEED)
+    require_int("n_envs", a["n_envs"], min_value=1, max_value=4096)
+    require_int("eval_every", a["eval_every"], min_value=0, max_value=10**12)
+    require_int("checkpoint_every", a["checkpoint_every"], min_value=0, max_value=10**12)
+    require_int("eval_episodes", a["eval_episodes"], min_value=0, max_value=10**6)
+    require_bool("residual", a["residual"])
+    require_positive("scale", a["scale"], max_value=1e3)
+    require_positive("safety_sep", a["safety_sep"], allow_none=True, max_value=1e6)
+    require_real("log_std_init", a["log_std_init"], allow_none=True, min_value=-20.0, max_value=5.0)
+    for k in ("env_kwargs", "algo_kwargs", "policy_kwargs"):
+        if a[k] is not None:
+            require_mapping(k, a[k])
+    if not isinstance(a["reference"], str):
+        raise InputError("reference", f"reference must be a string ('auto', 'nf', 'direct' or 'module:Class'), "
+                                      f"got {a['reference']!r}")
 
 
 # ---------------------------------------------------------------------- train
@@ -360,13 +439,20 @@ def train(
 
     if torch_threads is not None:
         torch.set_num_threads(int(torch_threads))
-    algo = algo.lower()
+    algo = require_choice("algo", algo.lower() if isinstance(algo, str) else algo, ALGOS)
     Algo = algo_class(algo)
-    if not isinstance(timesteps, (int, np.integer)) or timesteps < 1:
-        raise ValueError(f"timesteps must be an integer >= 1, got {timesteps!r}")
+    _validate_train_args(timesteps=timesteps, seed=seed, n_envs=n_envs, eval_every=eval_every,
+                         checkpoint_every=checkpoint_every, eval_episodes=eval_episodes, residual=residual, scale=scale,
+                         safety_sep=safety_sep, log_std_init=log_std_init, env_kwargs=env_kwargs,
+                         algo_kwargs=algo_kwargs, policy_kwargs=policy_kwargs, reference=reference)
+    if algo_kwargs:
+        algo_kwargs = validate_algo_kwargs(Algo, dict(algo_kwargs))
     out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise InputError("out_dir", f"out_dir {out_dir} exists and is not a directory")
     out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = out_dir / "checkpoints"
+    _remove_stale_temporaries(out_dir)
 
     start_from = _latest_saved(out_dir) if resume else None
     if resume and start_from is None:
@@ -389,12 +475,15 @@ def train(
         reference_spec = reference
         meta = None
 
-    # the reference policy is needed for residual training; for evaluation it is optional
+    # the reference policy is needed for residual training; for the evaluation comparison
+    # it is optional when left at "auto", but a reference asked for by name must load
     try:
         reference_spec = resolve_reference_spec(reference_spec)
-    except ImportError:
-        if residual:
-            raise
+        if reference_spec != "auto" and (residual or reference != "auto"):
+            make_reference_policy(reference_spec)
+    except ImportError as exc:
+        if residual or reference != "auto":
+            raise InputError("reference", f"reference policy {reference_spec!r} cannot be loaded: {exc}") from None
         reference_spec = None
 
     if meta is None:
@@ -424,10 +513,17 @@ def train(
     if start_from is not None:
         custom = {"tensorboard_log": tb, "verbose": verbose}
         model = Algo.load(str(start_from), env=venv_m, device="cpu", **custom)
+        # the count of trained-on steps recorded at the save (PPO: without a half rollout)
+        model.num_timesteps = int(meta.get("num_timesteps", model.num_timesteps))
         venv.seed(int(seed) + int(model.num_timesteps))  # a fresh, deterministic reset stream
-        rb = ckpt_dir / "replay_buffer.pkl"
+        rb = _replay_buffer_path(ckpt_dir, model.num_timesteps)
+        legacy = ckpt_dir / "replay_buffer.pkl"
         if algo == "sac" and rb.is_file():
             model.load_replay_buffer(str(rb))
+        elif algo == "sac" and legacy.is_file():
+            warnings.warn(f"resume: no replay buffer saved with {start_from.name}; loading {legacy.name}, which may "
+                          "be from another step", stacklevel=2)
+            model.load_replay_buffer(str(legacy))
         elif algo == "sac":
             warnings.warn("resume: no saved replay buffer; SAC restarts with an empty buffer", stacklevel=2)
     else:
@@ -436,8 +532,13 @@ def train(
         if algo == "ppo" and "batch_size" not in (algo_kwargs or {}):
             ak["batch_size"] = _fitting_batch_size(int(ak["n_steps"]) * venv.num_envs, int(ak["batch_size"]))
             meta["algo_kwargs"] = run_meta["algo_kwargs"] = ak
-        model = Algo("MlpPolicy", venv_m, seed=int(seed), device="cpu", policy_kwargs=pk, tensorboard_log=tb,
-                     verbose=verbose, **ak)
+        try:
+            model = Algo("MlpPolicy", venv_m, seed=int(seed), device="cpu", policy_kwargs=pk, tensorboard_log=tb,
+                         verbose=verbose, **ak)
+        except (TypeError, ValueError, AssertionError) as exc:
+            venv_m.close()
+            raise InputError("algo_kwargs", f"{Algo.__name__} rejected the settings algo_kwargs={ak!r}, "
+                                            f"policy_kwargs={pk!r}: {exc}") from None
         if residual:
             init_residual_model(model, meta["log_std_init"])
 
@@ -446,12 +547,24 @@ def train(
     evaluations: list[dict[str, Any]] = []
     last_ckpt: list[Path | None] = [None]
 
-    def save_checkpoint() -> Path:
-        p = save_model(model, ckpt_dir / f"step_{int(model.num_timesteps)}.zip", run_meta)
+    CheckpointCb, EvalCb, TqdmCb, TrainedStepsCb = _callbacks()
+    trained = TrainedStepsCb()
+
+    def save_checkpoint(n: int | None = None) -> Path:
+        """Checkpoint at ``n`` trained timesteps (default: now). The replay buffer (SAC) goes
+        first, under its step's name, so that a visible checkpoint always has its buffer."""
+        n = int(model.num_timesteps if n is None else n)
+        rb = _replay_buffer_path(ckpt_dir, n)
         if save_replay_buffer and algo == "sac":
-            tmp = ckpt_dir / ".replay_buffer.tmp.pkl"
-            model.save_replay_buffer(str(tmp))
-            os.replace(tmp, ckpt_dir / "replay_buffer.pkl")
+            with atomic_path(rb, suffix=".tmp.pkl") as tmp:
+                model.save_replay_buffer(str(tmp))
+                fsync_file(tmp)
+        p = save_model(model, ckpt_dir / f"step_{n}.zip", run_meta, num_timesteps=n)
+        if save_replay_buffer and algo == "sac":  # keep the latest buffer only (they are large)
+            for old in ckpt_dir.glob("replay_buffer*.pkl"):
+                if old != rb:
+                    with contextlib.suppress(OSError):
+                        old.unlink()
         last_ckpt[0] = p
         return p
 
@@ -471,8 +584,7 @@ def train(
         evaluations.append(rec)
         return rec
 
-    CheckpointCb, EvalCb, TqdmCb = _callbacks()
-    cbs: list[Any] = []
+    cbs: list[Any] = [trained]
     if checkpoint_every and checkpoint_every > 0:
         cbs.append(CheckpointCb(checkpoint_every, save_checkpoint))
     do_eval = bool(eval_every and eval_every > 0 and eval_episodes > 0)
@@ -484,13 +596,17 @@ def train(
     cbs.extend(callbacks or [])
 
     interrupted = False
+    trained.trained = done_before
     try:
-        if remaining > 0:
-            model.learn(total_timesteps=remaining, callback=CallbackList(cbs), reset_num_timesteps=start_from is None,
-                        tb_log_name=algo.upper() + ("_residual" if residual else ""), progress_bar=False)
-    except KeyboardInterrupt:
+        with _sigterm_as_interrupt():
+            if remaining > 0:
+                model.learn(total_timesteps=remaining, callback=CallbackList(cbs),
+                            reset_num_timesteps=start_from is None,
+                            tb_log_name=algo.upper() + ("_residual" if residual else ""), progress_bar=False)
+    except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (turned into one): save what was trained
         interrupted = True
-        save_checkpoint()
+        with _sigterm_as_interrupt():
+            save_checkpoint(trained.trained)
     finally:
         if bar is not None:
             bar.close()
@@ -505,8 +621,27 @@ def train(
         else:  # resumed a finished run: nothing to do
             model_path = final
     venv_m.close()
-    return TrainResult(model=model, out_dir=out_dir, model_path=model_path, num_timesteps=int(model.num_timesteps),
+    done = trained.trained if interrupted else int(model.num_timesteps)
+    return TrainResult(model=model, out_dir=out_dir, model_path=model_path, num_timesteps=int(done),
                        interrupted=interrupted, checkpoint=last_ckpt[0], evaluations=evaluations)
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """While active, SIGTERM (what ``timeout``, ``kill`` and schedulers send) raises
+    KeyboardInterrupt like Ctrl-C, so the run saves a checkpoint. Main thread only."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def _fitting_batch_size(rollout: int, wanted: int) -> int:
@@ -532,40 +667,62 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--residual", action="store_true", help="learn a residual on top of the NF controller")
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
                         help=f"scenario name or JSON path (default {DEFAULT_SCENARIO})")
-    parser.add_argument("--timesteps", type=int, default=200_000, help="total aircraft-steps (default 200000)")
-    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    parser.add_argument("--timesteps", type=int_at_least(1), default=200_000, help="total aircraft-steps (default 200000)")
+    parser.add_argument("--seed", type=int_at_least(0, MAX_SEED), default=0, help="random seed (default 0)")
     parser.add_argument("--out", required=True, help="run directory")
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")
-    parser.add_argument("--n-envs", type=int, default=8, help="env copies (default 8)")
-    parser.add_argument("--substeps", type=int, default=DEFAULT_ENV_KWARGS["substeps"],
+    parser.add_argument("--n-envs", type=int_at_least(1, 4096), default=8, help="env copies (default 8)")
+    parser.add_argument("--substeps", type=int_at_least(1), default=DEFAULT_ENV_KWARGS["substeps"],
                         help=f"integration substeps per decision (default {DEFAULT_ENV_KWARGS['substeps']})")
-    parser.add_argument("--n-aircraft", type=int, default=None, help="aircraft per copy (scenarios that accept it)")
-    parser.add_argument("--max-steps", type=int, default=None, help="env steps before truncation")
+    parser.add_argument("--n-aircraft", type=int_at_least(1), default=None,
+                        help="aircraft per copy (scenarios that accept it)")
+    parser.add_argument("--max-steps", type=int_at_least(1), default=None, help="env steps before truncation")
     parser.add_argument("--algo-kwargs", default=None,
                         help='SB3 algorithm settings as JSON, e.g. \'{"learning_rate": 1e-4}\' (override the defaults)')
-    parser.add_argument("--final-episodes", type=int, default=10,
+    parser.add_argument("--final-episodes", type=int_at_least(0), default=10,
                         help="at the end, score model vs NF vs direct on this many held-out seeds (0 = off)")
     parser.add_argument("--reward-weights", default=None,
                         help='reward weights as JSON, e.g. \'{"los": -5}\' (names: nfair_env.rewards)')
-    parser.add_argument("--eval-every", type=int, default=20_000, help="timesteps between evaluations (0 = off)")
-    parser.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation")
-    parser.add_argument("--checkpoint-every", type=int, default=50_000, help="timesteps between checkpoints (0 = off)")
-    parser.add_argument("--scale", type=float, default=DEFAULT_SCALE, help="residual scale (action units)")
+    parser.add_argument("--eval-every", type=int_at_least(0), default=20_000,
+                        help="timesteps between evaluations (0 = off)")
+    parser.add_argument("--eval-episodes", type=int_at_least(0), default=5, help="episodes per evaluation")
+    parser.add_argument("--checkpoint-every", type=int_at_least(0), default=50_000,
+                        help="timesteps between checkpoints (0 = off)")
+    parser.add_argument("--scale", type=positive_float, default=DEFAULT_SCALE, help="residual scale (action units)")
     parser.add_argument("--no-nf-obs", action="store_true",
                         help="residual: do not append the NF action to the observation")
-    parser.add_argument("--safety-sep", type=float, default=None,
+    parser.add_argument("--safety-sep", type=positive_float, default=None,
                         help="residual: use the pure NF action when a neighbour is within this normalised separation")
     parser.add_argument("--safety-case2", action="store_true",
                         help="residual: use the pure NF action where the NF is in case 2 of its speed law")
-    parser.add_argument("--reference", default="auto", help="reference policy: auto, nf, direct or module:Class")
+    parser.add_argument("--reference", default=None,
+                        help="reference policy: auto, nf, direct or module:Class (residual runs, and the comparison "
+                             "in evaluations; default auto)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
-    parser.add_argument("--verbose", type=int, default=0)
+    parser.add_argument("--verbose", type=int_at_least(0, 2), default=0)
     return parser
 
 
 def run_train(args: argparse.Namespace) -> int:
-    """Run :func:`train` from parsed :func:`add_train_arguments` options; returns an exit code."""
+    """Run :func:`train` from parsed :func:`add_train_arguments` options; returns an exit code.
+
+    Raises:
+        ValueError: an option that does not apply (``--reference`` where nothing uses it,
+            residual-only options without ``--residual``) or a bad value.
+    """
+    if not args.residual:
+        unused = [opt for opt, given in (("--scale", args.scale != DEFAULT_SCALE), ("--no-nf-obs", args.no_nf_obs),
+                                         ("--safety-sep", args.safety_sep is not None),
+                                         ("--safety-case2", args.safety_case2)) if given]
+        if args.reference is not None and (args.eval_every == 0 or args.eval_episodes == 0):
+            unused.append("--reference")
+        if unused:
+            raise InputError(unused[0], f"{', '.join(unused)} {'applies' if len(unused) == 1 else 'apply'} only to "
+                                        "--residual runs"
+                             + (" (or, for --reference, to evaluations: --eval-every > 0)"
+                                if "--reference" in unused else ""))
+    reference = args.reference or "auto"
     env_kwargs: dict[str, Any] = {"substeps": args.substeps}
     if args.n_aircraft is not None:
         env_kwargs["n_aircraft"] = args.n_aircraft
@@ -579,7 +736,7 @@ def run_train(args: argparse.Namespace) -> int:
         algo=args.algo, residual=args.residual, scenario=args.scenario, timesteps=args.timesteps, seed=args.seed,
         out_dir=args.out, n_envs=args.n_envs, env_kwargs=env_kwargs, eval_every=args.eval_every,
         checkpoint_every=args.checkpoint_every, resume=args.resume, eval_episodes=args.eval_episodes,
-        reference=args.reference, scale=args.scale, obs_includes_nf_action=not args.no_nf_obs,
+        reference=reference, scale=args.scale, obs_includes_nf_action=not args.no_nf_obs,
         safety_sep=args.safety_sep, safety_case2=args.safety_case2, progress_bar=not args.no_progress,
         tensorboard=not args.no_tensorboard,
         verbose=args.verbose,
