@@ -109,7 +109,10 @@ def embedded_meta(zip_path: str | os.PathLike) -> dict[str, Any] | None:
     """
     try:
         with zipfile.ZipFile(zip_path) as zf:
-            if META_NAME not in zf.namelist():
+            names = zf.namelist()
+            if "data" not in names or "policy.pth" not in names:
+                raise zipfile.BadZipFile("no SB3 'data' and 'policy.pth' entries: truncated or not an SB3 model")
+            if META_NAME not in names:
                 return None
             text = zf.read(META_NAME).decode("utf-8")
     except (zipfile.BadZipFile, OSError, EOFError, UnicodeDecodeError, zlib.error) as exc:

@@ -203,7 +203,9 @@ def _callbacks():
 
         PPO collects a rollout, then trains on it: a rollout interrupted half-way was never
         trained on, so the trained count is the count at the last rollout start. Off-policy
-        algorithms train as they go (their data is in the replay buffer): every step counts.
+        algorithms train as they go from their replay buffer, but SB3 stores a step's
+        transition only after the callbacks of that step: the count excludes the current
+        step (an interruption between storing and the next step undercounts by one env step).
         """
 
         def __init__(self) -> None:
@@ -220,7 +222,7 @@ def _callbacks():
             from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 
             if not isinstance(self.model, OnPolicyAlgorithm):
-                self.trained = int(self.model.num_timesteps)
+                self.trained = int(self.model.num_timesteps) - int(self.model.n_envs)
             return True
 
     class CheckpointCb(_Periodic):
@@ -550,10 +552,10 @@ def train(
     CheckpointCb, EvalCb, TqdmCb, TrainedStepsCb = _callbacks()
     trained = TrainedStepsCb()
 
-    def save_checkpoint(n: int | None = None) -> Path:
-        """Checkpoint at ``n`` trained timesteps (default: now). The replay buffer (SAC) goes
-        first, under its step's name, so that a visible checkpoint always has its buffer."""
-        n = int(model.num_timesteps if n is None else n)
+    def save_checkpoint() -> Path:
+        """Checkpoint at the trained timesteps. The replay buffer (SAC) goes first, under its
+        step's name, so that a visible checkpoint always has its buffer."""
+        n = int(trained.trained)
         rb = _replay_buffer_path(ckpt_dir, n)
         if save_replay_buffer and algo == "sac":
             with atomic_path(rb, suffix=".tmp.pkl") as tmp:
@@ -606,7 +608,7 @@ def train(
     except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (turned into one): save what was trained
         interrupted = True
         with _sigterm_as_interrupt():
-            save_checkpoint(trained.trained)
+            save_checkpoint()
     finally:
         if bar is not None:
             bar.close()
