@@ -452,7 +452,6 @@ def train(
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise InputError("out_dir", f"out_dir {out_dir} exists and is not a directory")
-    out_dir.mkdir(parents=True, exist_ok=True)
     ckpt_dir = out_dir / "checkpoints"
     _remove_stale_temporaries(out_dir)
 
@@ -510,6 +509,7 @@ def train(
         safety_case2=bool(meta.get("safety_case2", False)), respawn=True,
     )
     venv_m = VecMonitor(venv)
+    out_dir.mkdir(parents=True, exist_ok=True)  # only once the scenario and settings were accepted
     tb = str(out_dir / "tb") if tensorboard else None
 
     if start_from is not None:
