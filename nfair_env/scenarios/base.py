@@ -46,8 +46,8 @@ def first_contact(pos: np.ndarray, radius: np.ndarray) -> tuple[int, int, float,
         pos: (N, 3) centres. radius: (N,) radii > 0.
 
     Returns:
-        ``(i, j, distance, r_i + r_j)`` with i < j for the pair with the smallest index i
-        among the overlapping pairs found (``distance <= r_i + r_j``), or None.
+        ``(i, j, distance, r_i + r_j)``, i < j, for one pair with ``distance <= r_i + r_j``
+        (a nearest-neighbour pair when there is one, else the lowest pair), or None.
 
     Cost: a tree build and a 2-nearest query, O(N log N); with unequal radii also a
     ``query_pairs`` at twice the largest radius (pairs closer than that: few in any
@@ -60,7 +60,10 @@ def first_contact(pos: np.ndarray, radius: np.ndarray) -> tuple[int, int, float,
 
     tree = cKDTree(pos)
     d, idx = tree.query(pos, k=2)
-    nn_d, nn = d[:, 1], idx[:, 1]
+    own = np.arange(n)
+    # with coincident points the query may list the point itself second
+    nn = np.where(idx[:, 1] == own, idx[:, 0], idx[:, 1])
+    nn_d = d[:, 1]
     hit = nn_d <= radius + radius[nn]
     if np.any(hit):
         i = int(np.flatnonzero(hit)[0])

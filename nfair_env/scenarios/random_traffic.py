@@ -20,15 +20,55 @@ def _normalised_sep(a: np.ndarray, b: np.ndarray, sh: float, sv: float) -> np.nd
     return np.maximum(dh / sh, np.abs(a[..., 2] - b[..., 2]) / sv)
 
 
+#: _has_conflict_ahead first looks among this many aircraft (a conflict there is one of all).
+CONFLICT_PROBE = 256
+
+
 def _has_conflict_ahead(start: np.ndarray, goal: np.ndarray, speed: float, sh: float, sv: float) -> bool:
-    """True if straight flight at ``speed`` from start to goal loses separation for some pair."""
+    """True if straight flight at ``speed`` from start to goal loses separation for some pair.
+
+    Exact: the first CONFLICT_PROBE aircraft are checked first (a pair in conflict there is
+    a pair in conflict in the whole set), and only without one the whole set, so large N
+    rarely pay for a full detection over the whole flight time.
+    """
     from ..conflicts import detect
 
     d = goal - start
     dur = np.linalg.norm(d[:, :2], axis=1) / speed
     vel = d / dur[:, None]
-    res = detect(start, vel, sh, sv, float(dur.max()))
-    return res.conflict_pairs.shape[0] > 0
+    horizon = float(dur.max())
+    n = start.shape[0]
+    if n > CONFLICT_PROBE:
+        k = CONFLICT_PROBE
+        if detect(start[:k], vel[:k], sh, sv, horizon).conflict_pairs.shape[0] > 0:
+            return True
+    return detect(start, vel, sh, sv, horizon).conflict_pairs.shape[0] > 0
+
+
+class _PlaneGrid:
+    """Horizontal hash grid of placed points: the candidates within one cell of a point.
+
+    Points outside the 3 x 3 cells around ``p`` are more than ``cell`` away horizontally,
+    so a test "no placed point closer than ``cell``" needs only :meth:`near`'s indices.
+    """
+
+    def __init__(self, cell: float) -> None:
+        self.cell = float(cell)
+        self.cells: dict[tuple[int, int], list[int]] = {}
+
+    def _key(self, p: np.ndarray) -> tuple[int, int]:
+        return int(np.floor(p[0] / self.cell)), int(np.floor(p[1] / self.cell))
+
+    def add(self, i: int, p: np.ndarray) -> None:
+        self.cells.setdefault(self._key(p), []).append(i)
+
+    def near(self, p: np.ndarray) -> np.ndarray:
+        kx, ky = self._key(p)
+        out: list[int] = []
+        for dx in (-1, 0, 1):
+            for dy in (-1, 0, 1):
+                out.extend(self.cells.get((kx + dx, ky + dy), ()))
+        return np.asarray(out, dtype=np.intp)
 
 
 def random_traffic(
@@ -80,7 +120,11 @@ def random_traffic(
     for _ in range(MAX_TRIES):
         start = np.zeros((n_aircraft, 3))
         goal = np.zeros((n_aircraft, 3))
-        for i in range(n_aircraft):  # sequential rejection sampling of a small set (setup only)
+        # a start pair can only be too close if its horizontal distance is < min_start_sep * sh,
+        # a goal pair if its distance is < min_goal_gap: the grids give exactly those candidates
+        # (the same accept/reject decisions as checking every placed aircraft, in O(N))
+        starts, goals = _PlaneGrid(min_start_sep * sh), _PlaneGrid(min_goal_gap)
+        for i in range(n_aircraft):  # sequential rejection sampling (setup only)
             for _ in range(MAX_TRIES):
                 if units == "normalised":
                     a = rng.uniform(0, 2 * np.pi)
@@ -92,10 +136,13 @@ def random_traffic(
                     trk = rng.uniform(0, 2 * np.pi)
                     dz = 2000 * FT * rng.choice([-1, 1]) if rng.uniform() < 0.3 else 0.0
                     g = s + np.array([route * np.cos(trk), route * np.sin(trk), dz])
-                ok_s = i == 0 or np.all(_normalised_sep(start[:i], s, sh, sv) >= min_start_sep)
-                ok_g = i == 0 or np.all(np.linalg.norm(goal[:i] - g, axis=1) >= min_goal_gap)
+                near_s, near_g = starts.near(s), goals.near(g)
+                ok_s = np.all(_normalised_sep(start[near_s], s, sh, sv) >= min_start_sep)
+                ok_g = np.all(np.linalg.norm(goal[near_g] - g, axis=1) >= min_goal_gap)
                 if ok_s and ok_g:
                     start[i], goal[i] = s, g
+                    starts.add(i, s)
+                    goals.add(i, g)
                     break
             else:
                 raise ValueError(
