@@ -253,3 +253,16 @@ def _table() -> str:  # pragma: no cover - a report helper
 if __name__ == "__main__":  # pragma: no cover
     print(_table())
     assert math.isfinite(1.0)
+
+
+@pytest.mark.parametrize("patch, field", [
+    ({"sep_v": 1e-300}, "sep_v"), ({"sep_h": 1e-300}, "sep_h"), ({"sensing_radius": 1e-300}, "sensing_radius"),
+    ({"target_radius": 1e-300}, "target_radius"), ({"arrival_radius": 1e-300}, "arrival_radius"),
+    ({"lookahead": 1e-300}, "lookahead"), ({"dt": 1e-300}, "u_desired"), ({"limits": {"radius": 1e-300}}, "radius"),
+    ({"limits": {"u_desired": 1e-300, "u_min": -1e-300}}, "u_desired"),
+])
+def test_degenerately_small_lengths_rejected(patch, field):
+    d = _minimal()
+    d.update(patch)
+    with pytest.raises(InputError, match=field):
+        scenario_from_dict(d)

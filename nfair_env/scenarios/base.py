@@ -22,6 +22,9 @@ WORKSPACE_SHAPES = ("sphere", "cylinder")
 UNIT_SYSTEMS = ("normalised", "si")
 #: Most aircraft a scenario may hold (the env's arrays are (N, ...); beyond this, memory).
 MAX_AIRCRAFT = 1_000_000
+#: Smallest length (radii, separation minima, one substep of flight at u_desired) accepted,
+#: as a fraction of the workspace radius: below it ratios of lengths overflow float64.
+MIN_LENGTH_FRACTION = 1e-9
 #: Largest |heading| accepted (rad); headings are wrapped, but huge ones lose all precision.
 MAX_HEADING = 1000.0
 
@@ -300,6 +303,18 @@ class Scenario:
         L, H = float(ws.radius), ws.height
         _first_bad("limits.radius", lim.radius >= min(L, H / 2), lim.radius,
                    f"smaller than the workspace (< {min(L, H / 2):g})")
+        tiny = MIN_LENGTH_FRACTION * L
+        for key, v in (("limits.radius", lim.radius), ("sep_h", self.sep_h), ("sep_v", self.sep_v)):
+            _first_bad(key, v < tiny, v, f">= {MIN_LENGTH_FRACTION:g} x the workspace radius ({tiny:g})")
+        for key in ("target_radius", "arrival_radius", "sensing_radius"):
+            if getattr(self, key) < tiny:
+                raise InputError(key, f"{key} must be >= {MIN_LENGTH_FRACTION:g} x the workspace radius ({tiny:g}), "
+                                      f"got {getattr(self, key)!r}")
+        crawl = lim.u_desired * dt
+        _first_bad("limits.u_desired", crawl < tiny, lim.u_desired,
+                   f"such that u_desired * dt >= {MIN_LENGTH_FRACTION:g} x the workspace radius ({tiny:g}; dt = {dt:g})")
+        if self.lookahead < dt:
+            raise InputError("lookahead", f"lookahead must be >= dt ({dt:g}), got {self.lookahead!r}")
         _first_bad("sep_h", self.sep_h > 2 * L, self.sep_h, f"<= the workspace diameter {2 * L:g}")
         _first_bad("sep_v", self.sep_v > H, self.sep_v, f"<= the workspace height {H:g}")
         step = np.maximum(lim.u_max, np.abs(lim.u_min)) * dt
