@@ -39,6 +39,32 @@ def _assert_png(path) -> None:
     assert w > 100 and h > 100
 
 
+def _colour_mask(img: np.ndarray, rgba, tol: int = 12) -> np.ndarray:
+    """(H, W) bool: pixels within ``tol`` (0-255 units) of the colour ``rgba`` (floats 0-1)."""
+    f = img[..., :3]
+    f = (f * 255).round().astype(int) if f.dtype != np.uint8 else f.astype(int)
+    want = (np.asarray(rgba[:3]) * 255).round().astype(int)
+    return np.all(np.abs(f - want) <= tol, axis=-1)
+
+
+def _x_extent(mask: np.ndarray) -> float:
+    """Horizontal extent of the True pixels as a fraction of the image width (0 if none)."""
+    xs = np.nonzero(mask)[1]
+    return float(xs.max() - xs.min()) / mask.shape[1] if xs.size else 0.0
+
+
+def _straight_head_on_history():
+    """head_on_atc flown straight (zero actions, 10 substeps per step) until both arrive."""
+    env = nfair_env.parallel_env(scenario="head_on_atc", substeps=10, record_history=True)
+    env.reset(seed=0)
+    for _ in range(100):  # bounded: they arrive after ~65 steps
+        if not env.agents:
+            break
+        env.step({a: np.zeros(3) for a in env.agents})
+    assert not env.agents
+    return env
+
+
 def _red_pixels(frame: np.ndarray) -> int:
     f = frame.astype(int)
     return int(np.count_nonzero((f[..., 0] > 190) & (f[..., 1] < 90) & (f[..., 2] < 90)))
@@ -70,16 +96,28 @@ def test_rgb_array_frame_follows_render_size(size):
     env.reset(seed=0)
     f = env.render()
     assert f.shape == (*size, 3) and f.dtype == np.uint8
-    assert f.std() > 1.0
+    # both aircraft are drawn in their slot colours at every size; aircraft 0 (west) left of 1 (east)
+    cols = render._slot_colours(2)
+    m0, m1 = _colour_mask(f, cols[0]), _colour_mask(f, cols[1])
+    assert m0.sum() > 10 and m1.sum() > 10
+    top = slice(0, size[0] // 2)  # the top view is the upper part of the frame
+    assert np.nonzero(m0[top])[1].mean() < np.nonzero(m1[top])[1].mean()
 
 
 def test_frame_after_reset_and_other_scenarios():
     env = _random_episode("random", 5, n_aircraft=30)
     f = env.render()
     assert f.shape == (480, 640, 3)
+    cols = render._slot_colours(30)
+    assert len(np.unique(cols[:, :3], axis=0)) == 30  # one colour per slot beyond tab10's 10
+    drawn = sum(_colour_mask(f, c, tol=8).sum() > 3 for c in cols)
+    assert drawn >= 25, drawn  # (a few may hide under neighbours)
     env.reset(seed=3)
     g = env.render()
     assert g.shape == f.shape and not np.array_equal(f, g)
+    # a new draw moves the aircraft: each slot's pixels change place
+    moved = sum(not np.array_equal(_colour_mask(f, c, 8), _colour_mask(g, c, 8)) for c in cols)
+    assert moved >= 25, moved
 
 
 def test_loss_of_separation_is_highlighted_red():
@@ -109,6 +147,15 @@ def test_inactive_aircraft_are_greyed_and_frames_still_render():
     assert not env.agents
     f = env.render()
     assert f.shape == (480, 640, 3) and f.std() > 1.0
+    env.reset(seed=0)
+    active = env.render()
+    cols = render._slot_colours(2)
+    # finished: the triangles lose their slot colour (only goal marks keep it) and turn grey
+    for c in cols:
+        assert _colour_mask(f, c).sum() < 0.5 * _colour_mask(active, c).sum()
+    grey = (204, 204, 204, 1.0)  # _GREY (0.6, alpha 0.5) over white
+    g = [_colour_mask(x, np.array(grey[:3]) / 255, tol=6).sum() for x in (active, f)]
+    assert g[1] > g[0] + 30, g
 
 
 def test_render_without_mode_warns_and_returns_none():
@@ -198,6 +245,18 @@ def test_plot_episode_writes_three_pngs(tmp_path, scenario):
     top = render.plot_top_view(h, env.scenario, tmp_path / f"{scenario}_top")
     assert top.name == f"{scenario}_top.png"
     _assert_png(top)
+    import matplotlib.image as mpimg
+
+    cols = render._slot_colours(env.scenario.n_aircraft)
+    for p in [*paths, top]:
+        img = mpimg.imread(p)
+        for i, c in enumerate(cols):  # every aircraft appears in every figure
+            assert _colour_mask(img, c).sum() > 15, (p.name, i)
+    # the speed and vertical-speed lines run over the whole time axis
+    for p in paths[1:]:
+        img = mpimg.imread(p)
+        union = np.any([_colour_mask(img, c) for c in cols], axis=0)
+        assert _x_extent(union) > 0.6, p.name
     assert sorted(q.name for q in tmp_path.iterdir()) == sorted([*(p.name for p in paths), top.name])  # no temp files
 
 
@@ -217,6 +276,26 @@ def test_plot_episode_into_directory_with_finished_aircraft(tmp_path):
     for p in paths:
         _assert_png(p)
     _assert_png(render.plot_top_view(h, env.scenario, out))
+
+
+def test_plotted_paths_cover_the_flown_distance(tmp_path):
+    """Two aircraft flown straight across 80 NM of a 120 NM wide view: their drawn paths
+    span over 40% of the top view's width, and draw far more pixels than a 3-step episode's."""
+    import matplotlib.image as mpimg
+
+    env = _straight_head_on_history()
+    cols = render._slot_colours(2)
+    long_top = mpimg.imread(render.plot_top_view(env.history, env.scenario, tmp_path / "long"))
+    short = _random_episode("head_on_atc", 3, render_mode=None, record_history=True)
+    short_top = mpimg.imread(render.plot_top_view(short.history, short.scenario, tmp_path / "short"))
+    # the two routes are 0.4 NM apart: aircraft 1's line covers aircraft 0's, so count both
+    union_long = np.any([_colour_mask(long_top, c) for c in cols], axis=0)
+    union_short = np.any([_colour_mask(short_top, c) for c in cols], axis=0)
+    assert 0.4 < _x_extent(union_long) < 0.95
+    # start dots and goal marks are the same in both: the path lines make the difference
+    assert union_long.sum() > union_short.sum() + 300, (union_long.sum(), union_short.sum())
+    paths3d = mpimg.imread(render.plot_episode(env.history, env.scenario, tmp_path / "ep.png")[0])
+    assert all(_x_extent(_colour_mask(paths3d, c)) > 0.3 for c in cols)
 
 
 def test_plot_episode_rejects_bad_history(tmp_path):
