@@ -1,4 +1,4 @@
-"""Unit conversions (to SI) and the paper's normalised frame.
+"""Unit conversion factors (to SI) and the paper's normalised frame.
 
 The core is unit-agnostic: a scenario states all its numbers in one consistent system.
 ATC scenarios use SI (m, s, rad); the paper scenario uses the paper's normalised frame
@@ -20,34 +20,5 @@ FL = 100.0 * FT  #: one flight level (100 ft) in metres
 SEP_H_ENROUTE_M = 5.0 * NM
 SEP_V_ENROUTE_M = 1000.0 * FT
 
-#: The seed paper's normalised frame (section VI).
+#: The seed paper's normalised frame (section VI): desired speed per time unit (dt = 1).
 PAPER_DESIRED_SPEED = 5e-4
-PAPER_CLIMB_LIMIT_RAD = 15.0 * DEG
-PAPER_DESCENT_LIMIT_RAD = -20.0 * DEG
-PAPER_TARGET_RADIUS = 0.01
-PAPER_DT = 1.0
-
-
-def nm(x: float) -> float:
-    """Nautical miles -> metres."""
-    return x * NM
-
-
-def ft(x: float) -> float:
-    """Feet -> metres."""
-    return x * FT
-
-
-def kt(x: float) -> float:
-    """Knots -> metres per second."""
-    return x * KT
-
-
-def fpm(x: float) -> float:
-    """Feet per minute -> metres per second."""
-    return x * FPM
-
-
-def deg(x: float) -> float:
-    """Degrees -> radians."""
-    return x * DEG
