@@ -220,7 +220,7 @@ OPTION_CASES: list[tuple[str, dict, str]] = [
     ("crossing", {"angle_deg": 0}, "angle_deg"), ("crossing", {"angle_deg": 180}, "angle_deg"),
     ("crossing", {"angle_deg": "x"}, "angle_deg"), ("crossing", {"angle_deg": float("nan")}, "angle_deg"),
     ("head_on", {"units": 5}, "units"), ("head_on", {"dt": 1e300}, "dt"), ("head_on", {"max_steps": 2.5}, "max_steps"),
-    ("paper5", {"bogus": 1}, "unknown scenario options"), ("paper5", {"limits": {"u_max": 1e300}}, "u_max"),
+    ("paper5", {"bogus": 1}, "unknown options"), ("paper5", {"units": "si"}, "units"), ("circle", {"start_pos": [[0, 0, 0]]}, "start_pos"), ("paper5", {"limits": {"u_max": 1e300}}, "u_max"),
     ("paper5", {"arrival_radius": 1.5}, "arrival_radius"), ("head_on_atc", {"sep_h": 1e9}, "sep_h"),
 ]
 

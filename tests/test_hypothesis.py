@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import warnings
 
 import numpy as np
@@ -30,6 +31,8 @@ from nfair_env.config import DEFAULT_REWARD_WEIGHTS, EnvConfig  # noqa: E402
 from nfair_env.scenarios import load_scenario, scenario_from_dict  # noqa: E402
 from nfair_env.validation import InputError  # noqa: E402
 
+#: NFAIR_HYPOTHESIS_SCALE=10 runs ten times the examples (a longer bug hunt than CI's).
+SCALE = max(1, int(os.environ.get("NFAIR_HYPOTHESIS_SCALE", "1")))
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                                       HealthCheck.function_scoped_fixture])
 
@@ -120,7 +123,7 @@ def _first_steps_finite(sc, steps: int = 4) -> None:
 
 
 # ----------------------------------------------------------------------------- properties
-@settings(max_examples=400, **SETTINGS)
+@settings(max_examples=400 * SCALE, **SETTINGS)
 @given(scenario_docs())
 def test_random_documents_valid_or_a_field_error(doc):
     with warnings.catch_warnings():
@@ -133,7 +136,7 @@ def test_random_documents_valid_or_a_field_error(doc):
         _first_steps_finite(sc)
 
 
-@settings(max_examples=60, **SETTINGS)
+@settings(max_examples=60 * SCALE, **SETTINGS)
 @given(scenario_docs().filter(lambda d: isinstance(d, dict) and d.get("units") == "normalised"))
 def test_round_trip_of_accepted_documents(doc):
     try:
@@ -146,7 +149,7 @@ def test_round_trip_of_accepted_documents(doc):
     assert back.max_steps == sc.max_steps and back.workspace == sc.workspace
 
 
-@settings(max_examples=150, **SETTINGS)
+@settings(max_examples=150 * SCALE, **SETTINGS)
 @given(st.one_of(st.binary(max_size=64), scenario_docs().map(lambda d: json.dumps(d).encode()),
                  st.text(max_size=40).map(str.encode)))
 def test_random_file_contents(tmp_path_factory, raw):
@@ -163,7 +166,7 @@ config_values = st.one_of(json_leaf, st.tuples(json_leaf, json_leaf), st.integer
                                                                 json_leaf | st.floats(-10, 10), max_size=3))
 
 
-@settings(max_examples=300, **SETTINGS)
+@settings(max_examples=300 * SCALE, **SETTINGS)
 @given(st.dictionaries(st.sampled_from(["substeps", "max_steps", "n_neighbours", "sensing_radius", "reward_weights",
                                         "render_size", "record_history", "obs_clip"]), config_values, max_size=4))
 def test_random_config_valid_or_a_field_error(kwargs):
@@ -175,3 +178,27 @@ def test_random_config_valid_or_a_field_error(kwargs):
     assert isinstance(cfg.substeps, int) and cfg.substeps >= 1
     assert isinstance(cfg.record_history, bool) and math.isfinite(cfg.obs_clip) and cfg.obs_clip > 0
     assert all(math.isfinite(w) for w in cfg.weights.values())
+
+
+family_options = st.dictionaries(
+    st.sampled_from(["n_aircraft", "units", "density", "min_start_sep", "angle_deg", "sep_h", "dt", "max_steps",
+                     "arrival_radius", "sensing_radius", "limits", "description", "bogus"]),
+    st.one_of(json_leaf, st.integers(0, 12), st.floats(0.0, 200.0), st.sampled_from(["si", "normalised"]),
+              st.fixed_dictionaries({}, optional={"u_max": plausible, "radius": plausible})),
+    max_size=3)
+
+
+@settings(max_examples=200 * SCALE, **SETTINGS)
+@given(st.sampled_from(sorted(nfair_env.list_scenarios())), family_options)
+def test_random_family_options_valid_or_a_field_error(name, options):
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            env = nfair_env.parallel_env(name, **options)
+    except InputError as exc:
+        assert _names_a_field(exc), (exc.field, str(exc))
+        return
+    except ValueError as exc:  # the families' own outcomes: no feasible draw
+        assert "could not place" in str(exc) or "no draw with a conflict" in str(exc), str(exc)
+        return
+    _first_steps_finite(env.scenario, steps=2)

@@ -9,12 +9,14 @@ accepts a path to a JSON file (see :mod:`nfair_env.scenarios.io`) or a :class:`S
 from __future__ import annotations
 
 import functools
+import inspect
 import os
 from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
+from ..validation import InputError
 from .base import AircraftLimits, Scenario, Workspace
 from .circle import circle
 from .encounters import crossing, head_on
@@ -52,7 +54,12 @@ def make_scenario(spec: str | os.PathLike | Scenario, rng: np.random.Generator, 
             raise ValueError(f"scenario options {sorted(kwargs)} cannot be applied to a Scenario object")
         return spec
     if isinstance(spec, (str, os.PathLike)) and str(spec) in _REGISTRY:
-        return _REGISTRY[str(spec)](rng, **kwargs)
+        factory = _REGISTRY[str(spec)]
+        try:  # options the factory's signature cannot take: an InputError, not a TypeError
+            inspect.signature(factory).bind(rng, **kwargs)
+        except TypeError as exc:
+            raise InputError("scenario_options", f"scenario {str(spec)!r}: bad options {sorted(kwargs)} ({exc})") from None
+        return factory(rng, **kwargs)
     if isinstance(spec, (str, os.PathLike)) and (str(spec).endswith(".json") or Path(spec).is_file()):
         if kwargs:
             raise ValueError(f"scenario options {sorted(kwargs)} cannot be applied to a scenario file")
@@ -63,6 +70,8 @@ def make_scenario(spec: str | os.PathLike | Scenario, rng: np.random.Generator, 
 def _atc(factory: ScenarioFactory) -> ScenarioFactory:
     @functools.wraps(factory)
     def build(rng: np.random.Generator, **kw: Any) -> Scenario:
+        if "units" in kw:
+            raise InputError("units", f"units is fixed to 'si' for the ATC scenarios, got {kw['units']!r}")
         return factory(rng, units="si", **kw)
 
     return build

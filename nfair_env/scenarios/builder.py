@@ -34,6 +34,20 @@ _SCENARIO_KEYS = {
 }
 
 
+#: Options a scenario family passes on to :func:`build_scenario` (besides its own).
+FAMILY_OVERRIDES = _SCENARIO_KEYS | {"limits", "start_heading", "goal_heading"}
+
+
+def check_overrides(family: str, overrides: dict[str, Any]) -> dict[str, Any]:
+    """Reject options a family cannot pass on (InputError naming them), e.g. ``units`` to
+    ``paper5`` or ``start_pos`` to ``circle``; returns ``overrides``."""
+    unknown = sorted(set(overrides) - FAMILY_OVERRIDES)
+    if unknown:
+        raise InputError(unknown[0], f"{family}: unknown options {unknown}; allowed: its own and "
+                                     f"{sorted(FAMILY_OVERRIDES)}")
+    return overrides
+
+
 def build_scenario(
     name: str,
     start_pos: np.ndarray,

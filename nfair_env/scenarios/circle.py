@@ -8,7 +8,7 @@ import numpy as np
 
 from ..validation import require_choice, require_int
 from .base import MAX_AIRCRAFT, Scenario, Workspace
-from .builder import build_scenario
+from .builder import build_scenario, check_overrides
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM
 
 
@@ -21,6 +21,7 @@ def circle(
     altitude, so antipodal partners meet at different altitudes. Deterministic (``rng``
     unused).
     """
+    check_overrides("circle", overrides)
     n_aircraft = require_int("n_aircraft", n_aircraft, min_value=2, max_value=MAX_AIRCRAFT)
     if require_choice("units", units, ("normalised", "si")) == "normalised":
         radius, z0, dz, ws, steps = 0.6, 0.0, 0.1, Workspace("sphere", (0, 0, 0), 1.0), 8000

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..validation import require_choice, require_real
 from .base import Scenario, Workspace
-from .builder import build_scenario
+from .builder import build_scenario, check_overrides
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, NM
 
 
@@ -32,6 +32,7 @@ def head_on(rng: np.random.Generator | None = None, units: str = "normalised", *
     Aircraft 1's start and goal are offset laterally by SYMMETRY_BREAK of the half-distance
     (0.006 in the normalised frame, 0.4 NM in ATC units): still a head-on conflict.
     """
+    check_overrides("head_on", overrides)
     half, z, ws, steps = _frame(units)
     off = SYMMETRY_BREAK * half
     start = np.array([[-half, 0.0, z], [half, off, z]])
@@ -49,6 +50,7 @@ def crossing(
     crossing point slightly later (still a conflict: the gap at the crossing is far below
     the separation minimum).
     """
+    check_overrides("crossing", overrides)
     half, z, ws, steps = _frame(units)
     angle_deg = require_real("angle_deg", angle_deg, min_value=0.0, max_value=180.0, min_open=True, max_open=True)
     a = np.deg2rad(angle_deg)

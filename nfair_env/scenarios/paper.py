@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from .base import Scenario, Workspace
-from .builder import build_scenario
+from .builder import build_scenario, check_overrides
 
 PAPER5_START = np.array(
     [
@@ -36,6 +36,7 @@ PAPER5_GOAL = np.array(
 
 def paper5(rng: np.random.Generator | None = None, **overrides: Any) -> Scenario:
     """The 5-aircraft scenario of the paper's section VI (deterministic; ``rng`` unused)."""
+    check_overrides("paper5", overrides)
     overrides.setdefault("description", "Seed paper section VI, reconstruction of NF_SPEC §8")
     return build_scenario(
         "paper5", PAPER5_START, PAPER5_GOAL, "normalised", Workspace("sphere", (0, 0, 0), 1.0),

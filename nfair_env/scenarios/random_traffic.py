@@ -8,7 +8,7 @@ import numpy as np
 
 from ..validation import InputError, describe, require_array, require_int, require_positive, require_real
 from .base import MAX_AIRCRAFT, Scenario, Workspace
-from .builder import build_scenario
+from .builder import build_scenario, check_overrides
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM, frame_defaults
 
 #: Bound on rejection-sampling attempts (per aircraft, and for the whole draw).
@@ -95,6 +95,7 @@ def random_traffic(
     Raises:
         ValueError: bad arguments, or no valid draw within MAX_TRIES attempts.
     """
+    check_overrides("random_traffic", overrides)
     n_aircraft = require_int("n_aircraft", n_aircraft, min_value=2, max_value=MAX_AIRCRAFT)
     min_start_sep = require_real("min_start_sep", min_start_sep, min_value=1.0, max_value=100.0)
     d = frame_defaults(units)
