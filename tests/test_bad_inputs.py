@@ -2,13 +2,12 @@
 scenario-family options. (CLI arguments: tests/test_cli.py; random documents:
 tests/test_hypothesis.py.)
 
-Run ``python tests/test_bad_inputs.py`` for the table of cases per category.
+``python tests/audit_bad_inputs.py`` counts the outcomes of these tables (and the CLI's).
 """
 
 from __future__ import annotations
 
 import json
-import math
 import time
 
 import numpy as np
@@ -244,23 +243,15 @@ def test_bad_scenario_spec(spec):
         nfair_env.parallel_env(spec)
 
 
-def _table() -> str:  # pragma: no cover - a report helper
-    rows = [("scenario JSON files", len(DOC_CASES) + len(TOP_LEVEL_CASES) + 9 + 4 + 12),
-            ("config / scenario options", len(CONFIG_CASES) + len(OPTION_CASES) + 1 + 6)]
-    return "\n".join(f"| {k} | {n} |" for k, n in rows)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    print(_table())
-    assert math.isfinite(1.0)
-
-
-@pytest.mark.parametrize("patch, field", [
+SMALL_CASES: list[tuple[dict, str]] = [
     ({"sep_v": 1e-300}, "sep_v"), ({"sep_h": 1e-300}, "sep_h"), ({"sensing_radius": 1e-300}, "sensing_radius"),
     ({"target_radius": 1e-300}, "target_radius"), ({"arrival_radius": 1e-300}, "arrival_radius"),
     ({"lookahead": 1e-300}, "lookahead"), ({"dt": 1e-300}, "u_desired"), ({"limits": {"radius": 1e-300}}, "radius"),
     ({"limits": {"u_desired": 1e-300, "u_min": -1e-300}}, "u_desired"),
-])
+]
+
+
+@pytest.mark.parametrize("patch, field", SMALL_CASES)
 def test_degenerately_small_lengths_rejected(patch, field):
     d = _minimal()
     d.update(patch)
