@@ -89,6 +89,7 @@ def _bad_cli_cases(tmp_path):
         (ev + ["--scenario-options", "{bad"], "--scenario-options"), (ev + ["--scenario-options", "[1]"], "--scenario-options"),
         (ev0 + ["--scenario", "random", "--scenario-options", '{"n_aircraft": "x"}'], "n_aircraft"),
         (ev0 + ["--scenario", "random", "--scenario-options", '{"bogus": 1}'], "bogus"),
+        (ev0 + ["--scenario", "random", "--n-aircraft", "3", "--scenario-options", '{"n_aircraft": 4}'], "n_aircraft"),
         (["scoreboard", res, "--out", str(tmp_path / "sb"), "--baseline", "nope"], "--baseline"),
         (["scoreboard", res, "--out", str(afile)], "--out"),
         (["scoreboard", str(tmp_path / "missing.json"), "--out", str(tmp_path / "sb")], "missing.json"),

@@ -25,7 +25,10 @@ def _scenario_options(args: argparse.Namespace) -> dict:
     if getattr(args, "scenario_options", None):
         from .options import json_object_option
 
-        opts.update(json_object_option(args.scenario_options, "--scenario-options"))
+        extra = json_object_option(args.scenario_options, "--scenario-options")
+        if "n_aircraft" in extra and "n_aircraft" in opts:
+            raise ValueError("give n_aircraft once: --n-aircraft or --scenario-options, not both")
+        opts.update(extra)
     return opts
 
 
