@@ -4,9 +4,12 @@ Each helper checks one value and returns it in its canonical type, or raises
 :class:`InputError` (a ``ValueError``) whose message names the field, repeats the value
 and states the allowed type or range::
 
-    >>> require_int("max_steps", 1.5, min_value=1)
+    >>> require_int("max_steps", 1.5, min_value=1, max_value=None)
     Traceback (most recent call last):
-    InputError: max_steps must be an integer >= 1, got 1.5 (float)
+    ...
+    nfair_env.validation.InputError: max_steps must be an integer >= 1, got 1.5 (float)
+    >>> require_int("max_steps", 100.0, min_value=1)
+    100
 
 Rules shared by all helpers: ``bool`` is never a number (``True`` is not ``1``), strings
 are never numbers (``"100"`` is not ``100``), ``None`` is only accepted where a helper is
