@@ -23,7 +23,12 @@ observation is always finite and inside its space.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
+
+from .sim.scratch import Scratch
+from .sim.kernels import DENSE_MAX_N, horizontal_distance, normalised_separation, pair_zone
 
 OWN_DIM = 13
 NEIGHBOUR_DIM = 8
@@ -49,7 +54,7 @@ def nearest_neighbours(
     n = pos_scaled.shape[0]
     if k == 0 or n < 2:
         return np.full((n, k), -1, dtype=np.int64), np.full((n, k), np.inf)
-    if n <= 64:
+    if n <= DENSE_MAX_N:
         diff = pos_scaled[None, :, :] - pos_scaled[:, None, :]
         d = np.sqrt(np.einsum("ijk,ijk->ij", diff, diff))
         bad = ~(active[None, :] & active[:, None])
@@ -86,7 +91,7 @@ def build_observations(
     heading: np.ndarray,
     vel: np.ndarray,
     u: np.ndarray,
-    w: np.ndarray,
+    w_vert: np.ndarray,
     goal: np.ndarray,
     goal_heading: np.ndarray,
     active: np.ndarray,
@@ -94,91 +99,215 @@ def build_observations(
     u_desired: np.ndarray,
     sep_h: np.ndarray,
     sep_v: np.ndarray,
-    v_scale: float,
-    goal_scale: float,
-    sensing_radius: float,
+    v_scale: np.ndarray,
+    goal_scale: np.ndarray,
+    sensing_radius: np.ndarray,
     k: int,
     clip: float,
+    geometry: tuple | None = None,
+    pair_sh: np.ndarray | None = None,
+    pair_sv: np.ndarray | None = None,
+    scratch: Scratch | None = None,
+    pos_xy: np.ndarray | None = None,
+    goal_xy: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Observations of every slot, (N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
+    """Observations of every slot of B copies, (B, N, OWN_DIM + K * NEIGHBOUR_DIM) float32.
+
+    Horizontal vectors are handled as complex numbers ``x + iy``: turning one into the
+    aircraft's heading frame (forward, left) is the product with ``exp(-i phi)``.
 
     Args:
-        pos: (N, 3). heading: (N,) rad. vel: (N, 3) current velocities. u, w: (N,).
-        goal: (N, 3). goal_heading: (N,). active: (N,) bool (inactive slots still get
-            their own features, but are never anyone's neighbour).
-        static_own: (N, 5) the constant limit features (entries 8-12).
-        u_desired: (N,). sep_h, sep_v: (N,). v_scale: S_h / S_v used to scale vertical
-            distances. goal_scale: L_goal. sensing_radius: R_s. k: K. clip: bound.
+        pos: (B, N, 3) C-contiguous float64. heading: (B, N) rad. vel: (B, N, 3) current
+            velocities. u, w_vert: (B, N) horizontal and vertical speed. goal: (B, N, 3) C-contiguous float64. goal_heading: (B, N).
+            active: (B, N) bool (inactive slots still get their own features, but are never
+            anyone's neighbour).
+        static_own: (B, N, 5) the constant limit features (entries 8-12).
+        u_desired: (B, N). sep_h, sep_v: (B, N). v_scale: (B,) S_h / S_v used to scale vertical
+            distances. goal_scale: (B,) L_goal. sensing_radius: (B,) R_s. k: K. clip: bound.
+        geometry: optional (rxy, rz, dh, s), each (B, N, N), of ``pos``: ``[b, i, j]`` for
+            ``q_j - q_i`` (rxy complex horizontal, rz vertical), dh = |rxy|, s the normalised
+            separation; as the simulator's proximity test left them (dense path only).
+        pair_sh, pair_sv: optional (B, N, N) pair zones (computed from sep_h/sep_v if absent).
+        scratch: optional :class:`~nfair_env.sim.scratch.Scratch` for the work arrays.
+        pos_xy, goal_xy: optional (B, N) complex views ``x + iy`` of pos and goal.
     """
-    n = pos.shape[0]
-    c, s = np.cos(heading), np.sin(heading)
-    out = np.zeros((n, OWN_DIM + k * NEIGHBOUR_DIM), dtype=np.float64)
-    g = goal - pos
-    inv = 1.0 / goal_scale
-    out[:, 0] = (c * g[:, 0] + s * g[:, 1]) * inv
-    out[:, 1] = (c * g[:, 1] - s * g[:, 0]) * inv
-    out[:, 2] = g[:, 2] * (v_scale * inv)
-    out[:, 3] = np.sqrt(out[:, 0] ** 2 + out[:, 1] ** 2 + out[:, 2] ** 2)
+    b, n = pos.shape[:2]
+    if pos_xy is None or goal_xy is None:
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        goal = np.ascontiguousarray(goal, dtype=np.float64)
+        pos_xy = pos[..., :2].view(np.complex128)[..., 0]
+        goal_xy = goal[..., :2].view(np.complex128)[..., 0]
+    w = scratch if scratch is not None else Scratch()
+    dim = OWN_DIM + k * NEIGHBOUR_DIM
+    out = w.get("obs", (b, n, dim))
+    rot = np.empty(heading.shape, np.complex128)  # exp(-i phi): world -> heading frame
+    c = rot.real
+    np.cos(heading, out=c)
+    s = np.sin(heading)
+    np.negative(s, out=rot.imag)
+    inv = (1.0 / goal_scale)[:, None]
+    pxy = pos_xy
+    gxy = goal_xy - pxy
+    gxy *= rot
+    gxy *= inv
+    out[..., 0:2].view(np.complex128)[..., 0] = gxy
+    gz = (goal[..., 2] - pos[..., 2]) * (v_scale[:, None] * inv)
+    out[..., 2] = gz
+    out[..., 3] = np.sqrt(gxy.real * gxy.real + gxy.imag * gxy.imag + gz * gz)
     dh = goal_heading - heading
-    out[:, 4] = np.sin(dh)
-    out[:, 5] = np.cos(dh)
-    out[:, 6] = u / u_desired
-    out[:, 7] = w / u_desired
-    out[:, 8:13] = static_own
+    out[..., 4] = np.sin(dh)
+    out[..., 5] = np.cos(dh)
+    inv_ud = 1.0 / u_desired
+    w_ = w_vert
+    out[..., 6] = u * inv_ud
+    out[..., 7] = w_ * inv_ud
+    out[..., 8:13] = static_own
     if k > 0 and n > 1:
-        if n <= 64:
-            _dense_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
+        if n <= DENSE_MAX_N:
+            _dense_neighbours(out, pxy, pos[..., 2], np.conjugate(rot) * u, w_, rot, active, inv_ud, sep_h, sep_v,
+                              v_scale, sensing_radius, k, geometry, pair_sh, pair_sv, w)
         else:
-            _sparse_neighbours(out, pos, vel, c, s, active, u_desired, sep_h, sep_v, v_scale, sensing_radius, k)
+            for bb in range(b):  # per copy: one spatial index each
+                _sparse_neighbours(out[bb], pos[bb], vel[bb], c[bb], s[bb], active[bb], u_desired[bb], sep_h[bb],
+                                   sep_v[bb], float(v_scale[bb]), float(sensing_radius[bb]), k)
+    else:
+        out[..., OWN_DIM:] = 0.0
     np.minimum(out, clip, out=out)
-    np.maximum(out, -clip, out=out)
-    return out.astype(np.float32)
+    res = np.empty((b, n, dim), np.float32)
+    np.maximum(out, -clip, out=res, casting="same_kind")
+    return res
 
 
-def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, radius) -> np.ndarray:
+def _pair_features(rp, rv, c, s, ud, sh, sv, v_scale, inv_radius) -> np.ndarray:
     """(..., 8) neighbour features from relative positions/velocities (..., 3) and own c, s, ud."""
     f = np.empty(rp.shape[:-1] + (NEIGHBOUR_DIM,))
-    inv = 1.0 / radius
-    f[..., 0] = (c * rp[..., 0] + s * rp[..., 1]) * inv
-    f[..., 1] = (c * rp[..., 1] - s * rp[..., 0]) * inv
-    f[..., 2] = rp[..., 2] * (v_scale * inv)
-    f[..., 3] = (c * rv[..., 0] + s * rv[..., 1]) / ud
-    f[..., 4] = (c * rv[..., 1] - s * rv[..., 0]) / ud
-    f[..., 5] = rv[..., 2] / ud
-    f[..., 6] = np.maximum(np.hypot(rp[..., 0], rp[..., 1]) / sh, np.abs(rp[..., 2]) / sv)
+    rx, ry, rz = rp[..., 0], rp[..., 1], rp[..., 2]
+    np.multiply(c * rx + s * ry, inv_radius, out=f[..., 0])
+    np.multiply(c * ry - s * rx, inv_radius, out=f[..., 1])
+    np.multiply(rz, v_scale * inv_radius, out=f[..., 2])
+    inv_ud = 1.0 / ud
+    vx, vy = rv[..., 0], rv[..., 1]
+    np.multiply(c * vx + s * vy, inv_ud, out=f[..., 3])
+    np.multiply(c * vy - s * vx, inv_ud, out=f[..., 4])
+    np.multiply(rv[..., 2], inv_ud, out=f[..., 5])
+    f[..., 6] = normalised_separation(horizontal_distance(rx, ry), rz, sh, sv)
     f[..., 7] = 1.0
     return f
 
 
-def _dense_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k) -> None:
-    n = pos.shape[0]
-    rp = pos[None, :, :] - pos[:, None, :]  # (N, N, 3): row i, column j -> q_j - q_i
-    d2 = rp[..., 0] ** 2 + rp[..., 1] ** 2 + (rp[..., 2] * v_scale) ** 2
-    ok = active[None, :] & active[:, None] & (d2 <= radius * radius)
-    ok.flat[:: n + 1] = False
-    d2 = np.where(ok, d2, np.inf)
+def _dense_neighbours(out, pxy, pz, vxy, vz, rot, active, inv_ud, sep_h, sep_v, v_scale, radius, k,
+                      geometry=None, pair_sh=None, pair_sv=None, scratch=None) -> None:
+    """K nearest neighbours from (B, N, N) matrices, written into ``out[..., OWN_DIM:]``.
+
+    Args: out (B, N, D); pxy (B, N) complex positions; pz (B, N); vxy (B, N) complex
+    horizontal velocities; vz (B, N); rot (B, N) exp(-i phi); the rest as
+    :func:`build_observations`.
+    """
+    b, n = pxy.shape
+    if geometry is None:
+        rxy = pxy[:, None, :] - pxy[:, :, None]
+        rz = pz[:, None, :] - pz[:, :, None]
+        dh = np.abs(rxy)
+        if pair_sh is None:
+            pair_sh = pair_zone(sep_h[:, :, None], sep_h[:, None, :])
+            pair_sv = pair_zone(sep_v[:, :, None], sep_v[:, None, :])
+        sn = normalised_separation(dh, rz, pair_sh, pair_sv)
+    else:
+        rxy, rz, dh, sn = geometry
+    w = scratch if scratch is not None else Scratch()
+    shape = (b, n, n)
+    vs = v_scale[:, None, None]
+    rzs = np.multiply(rz, vs, out=w.get("o_rzs", shape))
+    d2 = np.multiply(dh, dh, out=w.get("o_d2", shape))
+    t = np.multiply(rzs, rzs, out=w.get("o_t", shape))
+    d2 += t
+    ok = np.less_equal(d2, (radius * radius)[:, None, None], out=w.get("o_ok", shape, bool))
+    if np.count_nonzero(active) != active.size:
+        ok &= active[:, None, :]
+        ok &= active[:, :, None]
+    ok &= _not_self(n)
     kk = min(k, n - 1)
-    order = np.argsort(d2, axis=1)[:, :kk]
-    rows = np.arange(n)[:, None]
-    present = ok[rows, order]
-    rpk = rp[rows, order]
-    rvk = vel[order] - vel[:, None, :]
-    f = _pair_features(
-        rpk, rvk, c[:, None], s[:, None], ud[:, None],
-        np.maximum(sep_h[:, None], sep_h[order]), np.maximum(sep_v[:, None], sep_v[order]), v_scale, radius,
-    )
-    f *= present[..., None]
-    out[:, OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM] = f.reshape(n, kk * NEIGHBOUR_DIM)
+    key = w.get("o_key", shape)
+    key.fill(np.inf)
+    np.copyto(key, d2, where=ok)
+    order = np.argsort(key, axis=2, kind="stable")  # ties keep slot order
+    if kk < n:
+        order = order[:, :, :kk]  # nearest first
+    gshape = (b, n, kk)
+    flat = np.add(order, _row_base(b, n), out=w.get("o_flat", gshape, np.int64))  # into flattened (B*N*N)
+    jflat = np.add(order, _copy_base(b, n), out=w.get("o_jflat", gshape, np.int64))  # into flattened (B*N)
+    inv_r = (1.0 / radius)[:, None, None]
+    f = out[..., OWN_DIM : OWN_DIM + kk * NEIGHBOUR_DIM].reshape(b, n, kk, NEIGHBOUR_DIM)
+    rot_k = rot[..., None]
+    gc = w.get("o_gc", gshape, np.complex128)
+    gr = w.get("o_gr", gshape)
+    gc = _gather(rxy, flat, gc)
+    gc *= rot_k * inv_r
+    f[..., 0:2].view(np.complex128)[..., 0] = gc
+    gr = _gather(rzs, flat, gr)
+    gr *= inv_r
+    f[..., 2] = gr
+    iu = inv_ud[..., None]
+    gc = _gather(vxy, jflat, gc)
+    gc -= vxy[..., None]
+    gc *= rot_k * iu
+    f[..., 3:5].view(np.complex128)[..., 0] = gc
+    gr = _gather(vz, jflat, gr)
+    gr -= vz[..., None]
+    gr *= iu
+    f[..., 5] = gr
+    f[..., 6] = _gather(sn, flat, gr)
+    present = _gather(ok, flat, w.get("o_present", gshape, bool))
+    f[..., 7] = present
+    if np.count_nonzero(present) != present.size:
+        f *= present[..., None]
+    out[..., OWN_DIM + kk * NEIGHBOUR_DIM :] = 0.0
+
+
+#: Below this many gathered entries, fancy indexing (a fresh array) is cheaper than ``take(out=)``.
+_SMALL_GATHER = 4096
+
+
+def _gather(src: np.ndarray, idx: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``src.ravel()[idx]``, written into ``out`` for large gathers (no fresh pages per step)."""
+    if idx.size < _SMALL_GATHER:
+        return src.ravel()[idx]
+    return np.take(src.ravel(), idx, out=out)
+
+
+@functools.lru_cache(maxsize=64)
+def _not_self(n: int) -> np.ndarray:
+    """(N, N) bool, False on the diagonal (read-only, cached)."""
+    m = ~np.eye(n, dtype=bool)
+    m.setflags(write=False)
+    return m
+
+
+@functools.lru_cache(maxsize=64)
+def _row_base(b: int, n: int) -> np.ndarray:
+    """(B, N, 1) offsets ``(b * N + i) * N`` of the rows of flattened (B, N, N) matrices (cached)."""
+    base = (np.arange(b * n, dtype=np.int64) * n).reshape(b, n, 1)
+    base.setflags(write=False)
+    return base
+
+
+@functools.lru_cache(maxsize=64)
+def _copy_base(b: int, n: int) -> np.ndarray:
+    """(B, 1, 1) offsets ``b * N`` of the copies in flattened (B, N) arrays (cached)."""
+    base = (np.arange(b, dtype=np.int64) * n).reshape(b, 1, 1)
+    base.setflags(write=False)
+    return base
 
 
 def _sparse_neighbours(out, pos, vel, c, s, active, ud, sep_h, sep_v, v_scale, radius, k) -> None:
+    """One copy: out (N, D), pos (N, 3), ... (N,)."""
     n = pos.shape[0]
     idx, _ = nearest_neighbours(pos * np.array([1.0, 1.0, v_scale]), active, k, radius)
     present = idx >= 0
     j = np.where(present, idx, 0)
     f = _pair_features(
         pos[j] - pos[:, None, :], vel[j] - vel[:, None, :], c[:, None], s[:, None], ud[:, None],
-        np.maximum(sep_h[:, None], sep_h[j]), np.maximum(sep_v[:, None], sep_v[j]), v_scale, radius,
+        pair_zone(sep_h[:, None], sep_h[j]), pair_zone(sep_v[:, None], sep_v[j]), v_scale, 1.0 / radius,
     )
     f *= present[..., None]
     out[:, OWN_DIM:] = f.reshape(n, k * NEIGHBOUR_DIM)

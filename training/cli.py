@@ -1,6 +1,6 @@
 """The ``nfair`` command line.
 
-    nfair evaluate --policy nf|nf-forward|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
+    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
                    --episodes E --seed S --out DIR
     nfair reproduce paper --out DIR
     nfair train --algo ppo|sac [--residual] --scenario NAME --timesteps T --seed S --out DIR [--resume]
@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser = lambda *a, **k: _add(*a, parents=[common], **k)  # every subcommand takes --debug
 
     e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
-    e.add_argument("--policy", required=True, help="nf | nf-forward | direct | path to a saved model.zip")
+    e.add_argument("--policy", required=True, help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip")
     e.add_argument("--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)")
     e.add_argument("--suite", default=None, help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)")
     e.add_argument("--max-episodes", type=int_at_least(1), default=None,

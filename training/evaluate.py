@@ -2,7 +2,9 @@
 
 Every number comes from :meth:`nfair_env.env.NfairParallelEnv.episode_metrics`, computed by
 the env from the trajectories, never by the policy. Policies: "nf" (the paper's law,
-faithful), "nf-forward" (NF_SPEC §9.1's forward-flight variant), "direct" (direct to goal,
+faithful), "nf-forward" (NF_SPEC §9.1's forward-flight variant), "nf-aircraft" (the faithful
+law with the turn-to-descend rule for aircraft that cannot reverse), "nf-aircraft-atc" (that law
+with the ATC preset chosen on the validation seeds atc5-val: d_s = 20 NM), "direct" (direct to goal,
 no avoidance), or a path to a saved model (``DIR/model.zip``, see :mod:`training.models`).
 """
 
@@ -32,19 +34,28 @@ TABLE_METRICS: list[tuple[str, str]] = [
 
 
 def make_policy(spec: str):
-    """A policy from a name ("nf", "nf-forward", "direct") or a saved-model path."""
+    """A policy from a name ("nf", "nf-forward", "nf-aircraft", "nf-aircraft-atc", "direct", "mvp",
+    "mvp-3d") or a saved-model path."""
     if spec == "nf":
         from baselines.nf_controller import NFPolicy
 
         return NFPolicy()
-    if spec == "nf-forward":
+    if spec in ("nf-forward", "nf-aircraft"):
         from baselines.nf_controller import NFOptions, NFPolicy
 
-        return NFPolicy(options=NFOptions(law="forward"))
+        return NFPolicy(options=NFOptions(law=spec[3:]))
+    if spec == "nf-aircraft-atc":
+        from baselines.nf import nf_aircraft_atc
+
+        return nf_aircraft_atc()
     if spec == "direct":
         from baselines.direct import DirectPolicy
 
         return DirectPolicy()
+    if spec in ("mvp", "mvp-3d"):
+        from baselines.mvp import MVPOptions, MVPPolicy
+
+        return MVPPolicy(MVPOptions(method="horizontal" if spec == "mvp" else "3d"))
     p = Path(spec)
     if p.suffix == ".zip" or p.is_dir():
         if not (p.exists() or p.with_suffix(".zip").exists()):
@@ -52,7 +63,8 @@ def make_policy(spec: str):
         from .models import load_policy
 
         return load_policy(p)
-    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'direct' or a path to a saved model .zip, got {spec!r}")
+    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'nf-aircraft', 'nf-aircraft-atc', 'direct', 'mvp', "
+                     f"'mvp-3d' or a path to a saved model .zip, got {spec!r}")
 
 
 #: Env settings that are part of a learned policy's interface (decision rate, observation).
