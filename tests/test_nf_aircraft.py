@@ -20,7 +20,7 @@ def _scenario(n: int = 1, u_min: float = 180.0) -> Scenario:
                                    climb_limit=math.radians(3), descent_limit=math.radians(-4), radius=76.0)
     start = np.array([[-70000.0, 0.0, 9000.0], [70000.0, 500.0, 9000.0]])[:n]
     return Scenario(
-        name="si", start_pos=start, start_heading=np.array([0.0, math.pi])[:n], goal_pos=start[::-1] + [0, 0, 300],
+        name="si", start_pos=start, start_heading=np.array([0.0, math.pi])[:n], goal_pos=np.array([[70000.0, 500.0, 9300.0], [-70000.0, 0.0, 9300.0]])[:n],
         goal_heading=np.array([0.0, math.pi])[:n], limits=lim, sep_h=9260.0, sep_v=304.8, lookahead=300.0,
         workspace=Workspace("cylinder", (0.0, 0.0, 0.0), 111000.0, 3048.0, 13716.0), dt=1.0, max_steps=100,
         target_radius=4630.0, arrival_radius=1852.0, arrival_heading_tol=0.26, sensing_radius=74000.0, units="si",
