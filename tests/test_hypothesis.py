@@ -9,7 +9,7 @@ Properties:
 * random file contents (bytes) give a Scenario or an InputError naming the file;
 * random EnvConfig arguments give a config or an InputError naming the field.
 
-Runtime is bounded by ``max_examples`` and the document sizes (the file takes ~20 s on one core).
+Runtime is bounded by ``max_examples`` and the document sizes (the file takes ~10 s on one core).
 """
 
 from __future__ import annotations

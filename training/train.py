@@ -9,7 +9,9 @@ Outputs in ``out_dir``:
 
 * ``model.zip`` + ``model.json`` (sidecar, see :mod:`training.models`) at the end;
 * ``checkpoints/step_<n>.zip`` + ``step_<n>.json`` every ``checkpoint_every`` timesteps and
-  on Ctrl-C (written atomically);
+  on Ctrl-C or SIGTERM (written atomically; ``n`` counts only timesteps trained on, and each
+  zip holds its own metadata, see :func:`training.models.save_model`); with SAC's
+  ``save_replay_buffer`` also ``checkpoints/replay_buffer_<n>.pkl`` (written first);
 * ``eval_log.jsonl``: one JSON line per evaluation (deterministic policy on fixed seeds,
   the env's ``episode_metrics()`` averaged) with the reference policy's numbers on the same
   seeds, computed once at start;
@@ -83,8 +85,8 @@ class TrainResult:
 
     Attributes:
         model: the SB3 model. out_dir: the run directory. model_path: ``out_dir/model.zip``
-        (None when interrupted). num_timesteps: timesteps done. interrupted: stopped by
-        Ctrl-C (a checkpoint was saved). checkpoint: the last checkpoint written, if any.
+        (None when interrupted). num_timesteps: timesteps trained on. interrupted: stopped by
+        Ctrl-C or SIGTERM (a checkpoint was saved). checkpoint: the last checkpoint written, if any.
         evaluations: the eval records written during this call.
     """
 
@@ -432,8 +434,13 @@ def train(
         verbose: SB3 verbosity.
 
     Returns:
-        A :class:`TrainResult`. On Ctrl-C a checkpoint is saved and the result has
-        ``interrupted=True`` (no ``model.zip``).
+        A :class:`TrainResult`. On Ctrl-C or SIGTERM a checkpoint of the steps trained on is
+        saved and the result has ``interrupted=True`` (no ``model.zip``).
+
+    Raises:
+        ValueError: (an :class:`~nfair_env.validation.InputError`) for a bad argument, an
+            unknown or out-of-range ``algo_kwargs`` entry, or a reference policy asked for by
+            name that cannot be loaded; nothing is written then.
     """
     import torch
     from stable_baselines3.common.callbacks import CallbackList
