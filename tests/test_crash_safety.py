@@ -155,6 +155,11 @@ def test_incomplete_and_truncated_models_are_skipped_and_reported(tmp_path, caps
     # resume picks the newest complete checkpoint (the final model, 160) and skips the rest
     res, msgs = _resume(out, timesteps=240)
     assert res.num_timesteps == 240 and any("incomplete checkpoint" in m for m in msgs)
+    # a newer checkpoint whose (old-style) sidecar lacks what a resume needs: a clear error
+    _legacy_copy(out / "model.zip", ck / "step_480.zip")
+    (ck / "step_480.json").write_text(json.dumps({"algo": "ppo", "num_timesteps": 480}))
+    with pytest.raises(ValueError, match="incomplete metadata"):
+        _resume(out, timesteps=600)
 
 
 class _KillAt(BaseCallback):

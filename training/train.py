@@ -58,6 +58,9 @@ DEFAULT_ENV_KWARGS: dict[str, Any] = {"substeps": 10}
 #: Seeds of the evaluation episodes (disjoint from the training reset seeds in practice).
 EVAL_SEED_BASE = 1_000_000
 _CKPT_RE = re.compile(r"^step_(\d+)\.zip$")
+#: Metadata a checkpoint must hold to be resumed from.
+_RESUME_KEYS = ("algo", "residual", "env_kwargs", "n_envs", "seed", "algo_kwargs", "policy_kwargs", "scale",
+                "obs_includes_nf_action", "safety_sep", "reference", "scenario")
 
 
 def default_algo_kwargs(algo: str, residual: bool) -> dict[str, Any]:
@@ -468,6 +471,10 @@ def train(
 
     if start_from is not None:
         meta = read_sidecar(start_from)
+        missing = [k for k in _RESUME_KEYS if k not in meta]
+        if missing:
+            raise InputError("resume", f"resume: {start_from} has incomplete metadata (missing {missing}); "
+                                       "move it away to resume from an earlier checkpoint")
         _report_differences(meta, algo=algo, residual=residual, scenario=_scenario_meta(scenario)["scenario"],
                             n_envs=n_envs, seed=seed)
         algo, residual = meta["algo"], bool(meta["residual"])
