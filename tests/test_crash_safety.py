@@ -39,24 +39,27 @@ DRIVER = textwrap.dedent("""
     from pathlib import Path
     from nfair_env.fileio import set_write_hook
     from training.train import train
-    out, stage, name, timesteps = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+    out, stage, name, timesteps, algo = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4]), sys.argv[5]
 
     def hook(st, path):
         if st == stage and Path(path).name == name:
             os.kill(os.getpid(), signal.SIGKILL)
 
     set_write_hook(hook)
-    train(algo="ppo", scenario="random_atc", timesteps=timesteps, seed=11, out_dir=out, n_envs=1,
+    kw = (dict(algo_kwargs=dict(n_steps=16, batch_size=40, n_epochs=2)) if algo == "ppo" else
+          dict(algo_kwargs=dict(buffer_size=2000, batch_size=32, learning_starts=20, gradient_steps=1),
+               save_replay_buffer=True))
+    train(algo=algo, scenario="random_atc", timesteps=timesteps, seed=11, out_dir=out, n_envs=1,
           env_kwargs={"substeps": 10}, eval_every=0, checkpoint_every=80, tensorboard=False, reference="direct",
-          algo_kwargs=dict(n_steps=16, batch_size=40, n_epochs=2))
+          **kw)
     print("finished without being killed")
 """)
 
 
-def _killed_run(out: Path, stage: str, name: str, timesteps: int = 240) -> None:
+def _killed_run(out: Path, stage: str, name: str, timesteps: int = 240, algo: str = "ppo") -> None:
     env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""),
            "OMP_NUM_THREADS": "1"}
-    proc = subprocess.run([sys.executable, "-c", DRIVER, str(out), stage, name, str(timesteps)], env=env,
+    proc = subprocess.run([sys.executable, "-c", DRIVER, str(out), stage, name, str(timesteps), algo], env=env,
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == -signal.SIGKILL, (proc.returncode, proc.stdout, proc.stderr[-2000:])
 
@@ -238,3 +241,29 @@ def test_sac_resume_keeps_its_replay_buffer(tmp_path):
     saved = load_policy(ck / "step_115.zip").model.policy.state_dict()
     assert all(torch.equal(saved[k], rec.params[k]) for k in saved)
     assert res2.num_timesteps >= 200 and res2.model.replay_buffer.size() > saved_size
+
+
+def test_sac_kill_between_replay_buffer_and_checkpoint(tmp_path):
+    """SAC saves the buffer first: a kill right after it leaves the previous checkpoint with
+    its own buffer, which the resume loads (the orphan newer buffer is not used)."""
+    out = tmp_path / "sac_kill"
+    _killed_run(out, "after_replace", "replay_buffer_155.pkl", timesteps=240, algo="sac")
+    ck = out / "checkpoints"
+    assert [n for n, _ in list_checkpoints(out)] == [75]  # SAC checkpoints count stored steps (see TrainedStepsCb)
+    assert sorted(p.name for p in ck.glob("replay_buffer*.pkl")) == ["replay_buffer_155.pkl", "replay_buffer_75.pkl"]
+
+    class Buf(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.size = self.model.replay_buffer.size()
+
+        def _on_step(self) -> bool:
+            return True
+
+    rec = Buf()
+    sac = dict(buffer_size=2000, batch_size=32, learning_starts=20, gradient_steps=1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = train(**{**BASE, "algo": "sac", "algo_kwargs": sac}, timesteps=240, out_dir=out, checkpoint_every=80,
+                    resume=True, save_replay_buffer=True, callbacks=[rec])
+    assert rec.size == 75 // 5 and res.num_timesteps >= 240
+    assert [p.name for p in ck.glob("replay_buffer*.pkl")] != []
