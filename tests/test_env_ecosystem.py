@@ -248,15 +248,19 @@ def test_pettingzoo_render_test(name):
 
 
 def test_keep_finished_agents_is_outside_pettingzoos_contract():
-    """Aircraft 0 starts 0.001 from its goal: it arrives on step 1 and stays listed, frozen.
+    """Aircraft 0 starts 0.0125 from its goal (the closest a valid scenario allows: arrival radius
+    0.01 + one substep at u_max): it arrives within 5 steps at u_d and stays listed, frozen.
     Seeding still holds; PettingZoo's API test rejects a finished agent left in ``agents``
     (the mode is opt-in, for libraries that need a fixed agent count)."""
-    make = lambda: nfair_env.parallel_env(scenario=two_aircraft(goal_dist=0.001, max_steps=80),  # noqa: E731
+    make = lambda: nfair_env.parallel_env(scenario=two_aircraft(goal_dist=0.0125, max_steps=80),  # noqa: E731
                                           keep_finished_agents=True)
     parallel_seed_test(make, num_cycles=100)
     env = make()
     env.reset(seed=0)
-    _, _, term, _, info = env.step({a: env.action_space(a).sample() for a in env.agents})
+    for _ in range(10):  # bounded: arrival after (0.0125 - 0.01) / 5e-4 = 5 steps at zero action
+        _, _, term, _, info = env.step({a: np.zeros(3, np.float32) for a in env.agents})
+        if term["aircraft_0"]:
+            break
     assert term["aircraft_0"] and info["aircraft_0"]["outcome"] == "arrived" and env.agents == env.possible_agents
     with pytest.raises(AssertionError, match="aircraft_0"):
         parallel_api_test(make(), num_cycles=100)
