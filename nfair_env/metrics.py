@@ -69,6 +69,9 @@ class EpisodeMetrics:
     mean_path_efficiency: float | None = field(default=None)
     mean_time_to_goal: float | None = field(default=None)
     mean_level_flight_fraction: float | None = field(default=None)
+    #: mean over all aircraft of path_efficiency, a non-arrived aircraft counting 0 (so arrival
+    #: and straightness cannot be traded unseen; = mean_path_efficiency * arrival_rate)
+    system_path_efficiency: float | None = field(default=None)
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict."""
@@ -202,4 +205,5 @@ class MetricsAccumulator:
             mean_path_efficiency=_mean(eff),
             mean_time_to_goal=_mean(ttg),
             mean_level_flight_fraction=_mean(lvl),
+            system_path_efficiency=float(np.where(arrived, eff, 0.0).mean()) if self.n else None,
         )

@@ -1,9 +1,25 @@
 """Seeded evaluation of a policy with the env's own scoring, and summaries with confidence intervals.
 
-Every number comes from :meth:`nfair_env.env.NfairParallelEnv.episode_metrics`, computed by
-the env from the trajectories, never by the policy. Policies: "nf" (the paper's law,
-faithful), "nf-forward" (NF_SPEC §9.1's forward-flight variant), "direct" (direct to goal,
-no avoidance), or a path to a saved model (``DIR/model.zip``, see :mod:`training.models`).
+Every number comes from the simulator's episode metrics
+(:class:`~nfair_env.metrics.EpisodeMetrics`), computed from the trajectories, never by the
+policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (NF_SPEC §9.1's
+forward-flight variant), "direct" (direct to goal, no avoidance), "mvp" / "mvp-3d"
+(BlueSky-equivalent MVP), or a path to a saved model (``DIR/model.zip``, see
+:mod:`training.models`).
+
+Two paths, one set of records (:func:`evaluate_seeds` picks):
+
+* **batched** (policies with ``batched = True`` and ``controls(traffic, scenarios) -> (B, N, 3)``):
+  all seeds of a scenario are the B copies of one :class:`nfair_env.sim.Simulator` with
+  ``autoreset_mode="disabled"``, copy b reset with seed s_b, stepped together until every
+  copy's episode is over (:func:`run_batch`);
+* **sequential** (everything else, e.g. learned models): one PettingZoo env, one episode per
+  seed (:func:`run_episode`).
+
+Copy b of a batch is bit-identical to the single env seeded s_b, so both paths give the same
+per-episode metrics for the same policy (``tests/test_evaluate.py``). Per-episode
+``policy_stats`` exist only on the sequential path: a batched policy counts over all its
+copies, so the batched path records its counters once per batch (``result["batches"]``).
 """
 
 from __future__ import annotations
@@ -11,7 +27,7 @@ from __future__ import annotations
 import math
 import time
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any, Iterable, Sequence
 
 import numpy as np
 
@@ -25,6 +41,7 @@ TABLE_METRICS: list[tuple[str, str]] = [
     ("collisions", "collisions"),
     ("arrival_rate", "arrival"),
     ("mean_path_efficiency", "path eff"),
+    ("system_path_efficiency", "system path eff"),
     ("mean_time_to_goal", "time to goal"),
     ("mean_control_effort_omega", "effort |omega|"),
     ("limit_violations", "limit viol"),
@@ -48,7 +65,10 @@ def make_policy(spec: str):
     if spec in ("mvp", "mvp-3d"):
         from baselines.mvp import MVPOptions, MVPPolicy
 
-        return MVPPolicy(MVPOptions(method="horizontal" if spec == "mvp" else "3d"))
+        pol = MVPPolicy(MVPOptions(method="horizontal" if spec == "mvp" else "3d"))
+        if not hasattr(pol, "batched"):  # its controls(traffic, scenarios) is batched (baselines/mvp.py)
+            pol.batched = True
+        return pol
     p = Path(spec)
     if p.suffix == ".zip" or p.is_dir():
         if not (p.exists() or p.with_suffix(".zip").exists()):
@@ -88,9 +108,167 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
         d.update({f"{k}_rate": v for k, v in stats.rates().items()} if hasattr(stats, "rates") else {})
         out["policy_stats"] = d
     out["wall_s"] = time.perf_counter() - t0
-    m = out["metrics"]
-    m["mean_control_effort_omega"] = float(np.mean(m["control_effort_omega"]))
+    _add_derived(out["metrics"])
     return out
+
+
+def _add_derived(m: dict[str, Any]) -> None:
+    """Scalars derived from an EpisodeMetrics dict for the tables (in place)."""
+    m["mean_control_effort_omega"] = float(np.mean(m["control_effort_omega"]))
+
+
+#: Evaluation paths of :func:`evaluate_seeds`.
+MODES = ("auto", "batched", "sequential")
+
+
+def is_batched(policy: Any) -> bool:
+    """True for policies with the batched interface (``batched = True``, ``controls(traffic, scenarios)``)."""
+    return bool(getattr(policy, "batched", False))
+
+
+def _controls_kwargs(policy: Any, step_time: float, dt: float) -> dict[str, Any]:
+    """``step_time=`` for ``policy.controls`` when the env step is longer than a substep.
+
+    The single-env wrappers hold controls for ``dt * substeps``; a batched policy whose
+    ``controls`` takes ``step_time`` gets the same hold time (at substeps = 1 it defaults to dt).
+    """
+    if step_time == dt:
+        return {}
+    import inspect
+
+    try:
+        params = inspect.signature(policy.controls).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins
+        params = {}
+    return {"step_time": step_time} if "step_time" in params else {}
+
+
+def run_batch(
+    policy: Any,
+    scenario: Any,
+    seeds: Sequence[int],
+    scenario_options: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+) -> tuple[list[dict[str, Any]], dict[str, Any]]:
+    """Run one seeded episode per seed as the B = len(seeds) copies of one Simulator.
+
+    The copies are reset with ``seed=[s_0, ..., s_{B-1}]`` (copy b draws exactly the
+    scenario of ``parallel_env(...).reset(seed=s_b)``), with ``autoreset_mode="disabled"``
+    so a finished copy stays finished, and stepped together until every copy's episode is
+    over. Actions: ``policy.controls(sim.traffic, sim.scenarios)`` (B, N, 3) physical
+    [u, w, omega] through :func:`nfair_env.dynamics.controls_to_actions` (zeros where
+    inactive). Metrics: ``sim.last_episode_metrics[b]``, taken on the step copy b ended.
+
+    Args:
+        policy: a batched policy (``batched = True``); use a fresh one per call (its
+            memory and counters then cover exactly this batch).
+        scenario: a registered scenario name, JSON path or Scenario.
+        seeds: B >= 1 episode seeds (integers >= 0).
+        scenario_options: family options (e.g. ``n_aircraft``).
+        env_kwargs: :class:`~nfair_env.config.EnvConfig` fields (and, as in
+            ``nfair_env.parallel_env``, any further scenario options).
+
+    Returns:
+        (episodes, batch): per-seed records in seed order, each ``{"seed", "metrics",
+        "wall_s"}`` (``wall_s`` = the batch's wall time / B), and the batch record
+        ``{"seeds", "steps", "wall_s", "policy_stats"?}``.
+
+    Raises:
+        ValueError: no seeds, or a policy without the batched interface.
+    """
+    import nfair_env
+    from nfair_env.config import EnvConfig
+    from nfair_env.dynamics import controls_to_actions
+    from nfair_env.sim import Simulator
+
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must hold at least one seed")
+    if not is_batched(policy) or not callable(getattr(policy, "controls", None)):
+        raise ValueError(f"policy {getattr(policy, 'name', policy)!r} is not batched (needs batched = True "
+                         "and controls(traffic, scenarios))")
+    t0 = time.perf_counter()
+    cfg_kw, opts = nfair_env.split_kwargs({**(env_kwargs or {}), **(scenario_options or {})})
+    sim = Simulator(scenario, len(seeds), EnvConfig(**cfg_kw), opts, autoreset_mode="disabled")
+    sim.reset(seed=seeds)
+    sb = sim.scenarios
+    kw = _controls_kwargs(policy, sb.dt * sim.config.substeps, sb.dt)
+    done = np.zeros(sim.num_envs, bool)
+    steps = 0
+    for _ in range(int(sb.max_steps.max()) + 1):  # every episode is truncated by max_steps
+        if done.all():
+            break
+        tr = sim.traffic
+        c = policy.controls(tr, sb, **kw)
+        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
+        a[~tr.active] = 0.0
+        done |= sim.step(a).episode_over
+        steps += 1
+    if not done.all():  # pragma: no cover - guarded by the simulator's truncation
+        raise RuntimeError(f"copies {np.flatnonzero(~done).tolist()} did not finish within max_steps")
+    wall = time.perf_counter() - t0
+    eps = []
+    for b, s in enumerate(seeds):
+        m = sim.last_episode_metrics[b].to_dict()
+        _add_derived(m)
+        eps.append({"seed": s, "metrics": m, "wall_s": wall / len(seeds)})
+    batch: dict[str, Any] = {"seeds": seeds, "steps": steps, "wall_s": wall}
+    stats = getattr(policy, "stats", None)
+    if stats is not None and hasattr(stats, "as_dict"):
+        d = {k: v for k, v in stats.as_dict().items() if isinstance(v, (int, float)) and not isinstance(v, bool)}
+        if hasattr(stats, "rates"):
+            d.update({f"{k}_rate": v for k, v in stats.rates().items()})
+        batch["policy_stats"] = d
+    return eps, batch
+
+
+def evaluate_seeds(
+    policy_spec: str,
+    scenario: Any,
+    seeds: Sequence[int],
+    scenario_options: dict[str, Any] | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    mode: str = "auto",
+    policy: Any = None,
+    progress: Any = None,
+) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
+    """The one evaluator: per-seed episode records of ``policy_spec`` on ``scenario``.
+
+    Args:
+        policy_spec: a :func:`make_policy` spec (a fresh policy is made per batch).
+        scenario, scenario_options, env_kwargs: as :func:`run_batch`.
+        seeds: the episode seeds.
+        mode: "auto" (batched if the policy is, else sequential), "batched" or "sequential".
+        policy: an already made policy for the sequential path (default: make one).
+        progress: a tqdm bar to advance by one per episode, or None.
+
+    Returns:
+        (episodes, batches): the records in seed order (:func:`run_episode`'s or
+        :func:`run_batch`'s), and the batch records (empty on the sequential path).
+
+    Raises:
+        ValueError: unknown mode, or mode "batched" with a policy that is not batched.
+    """
+    import nfair_env
+
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    policy = policy if policy is not None else make_policy(policy_spec)
+    batched = is_batched(policy) if mode == "auto" else mode == "batched"
+    if batched and not is_batched(policy):
+        raise ValueError(f"mode 'batched': policy {policy_spec!r} has no batched interface")
+    if batched:
+        eps, batch = run_batch(policy, scenario, seeds, scenario_options, env_kwargs)
+        if progress is not None:
+            progress.update(len(eps))
+        return eps, [batch]
+    env = nfair_env.parallel_env(scenario=scenario, **(env_kwargs or {}), **(scenario_options or {}))
+    eps = []
+    for s in seeds:
+        eps.append(run_episode(env, policy, s))
+        if progress is not None:
+            progress.update(1)
+    return eps, []
 
 
 def mean_ci(values: Iterable[float | None], confidence: float = 0.95) -> dict[str, float | int | None]:
@@ -106,16 +284,36 @@ def mean_ci(values: Iterable[float | None], confidence: float = 0.95) -> dict[st
     return {"mean": float(x.mean()), "ci": half, "n": int(x.size)}
 
 
-def summarise(episodes: list[dict[str, Any]]) -> dict[str, dict]:
-    """Mean and 95% CI over episodes of every scalar metric (and of summed policy stats)."""
-    keys = [k for k, v in episodes[0]["metrics"].items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-    keys += [k for k, v in episodes[0]["metrics"].items() if v is None and k not in keys]
+def summarise(episodes: list[dict[str, Any]], batches: list[dict[str, Any]] | None = None) -> dict[str, dict]:
+    """Mean and 95% CI over episodes of every scalar metric (and of the policy's counters).
+
+    Policy counters: per episode (sequential path) -> their mean and CI; per batch (batched
+    path) -> ``policy.K`` = the batches' total of K per episode, and ``policy.K_rate`` the
+    batches' rates weighted by their episodes (no CI: one pooled number).
+    """
+    keys: list[str] = []
+    for e in episodes:  # every scalar key of any episode (older records may lack new fields)
+        for k, v in e["metrics"].items():
+            if k not in keys and (v is None or (isinstance(v, (int, float)) and not isinstance(v, bool))):
+                keys.append(k)
     out = {k: mean_ci(e["metrics"].get(k) for e in episodes) for k in keys}
     stats0 = episodes[0].get("policy_stats")
     if stats0:
         for k, v in stats0.items():
             if isinstance(v, (int, float)) and not isinstance(v, bool):
                 out[f"policy.{k}"] = mean_ci(e["policy_stats"][k] for e in episodes)
+    with_stats = [b for b in (batches or []) if b.get("policy_stats")]
+    if with_stats:
+        n_eps = sum(len(b["seeds"]) for b in with_stats)
+        for k in with_stats[0]["policy_stats"]:
+            vals = [(b["policy_stats"].get(k), len(b["seeds"])) for b in with_stats]
+            if any(v is None for v, _ in vals):
+                continue
+            if k.endswith("_rate"):
+                mean = sum(v * n for v, n in vals) / n_eps
+            else:
+                mean = sum(v for v, _ in vals) / n_eps
+            out[f"policy.{k}"] = {"mean": float(mean), "ci": None, "n": n_eps}
     return out
 
 
@@ -128,32 +326,38 @@ def evaluate(
     scenario_options: dict[str, Any] | None = None,
     env_kwargs: dict[str, Any] | None = None,
     progress: bool = True,
+    mode: str = "auto",
 ) -> dict[str, Any]:
     """Run ``episodes`` seeded episodes (seeds seed, seed+1, ...) and summarise them.
 
+    ``mode``: :func:`evaluate_seeds`'s (batched policies run as one batch by default).
     Writes ``out_dir/results.json`` atomically (per-episode metrics, summary) if given.
     """
-    import nfair_env
-
     if not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be an integer >= 1, got {episodes!r}")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     policy = make_policy(policy_spec)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
-    env = nfair_env.parallel_env(scenario=scenario, **env_kwargs, **(scenario_options or {}))
-    seeds = range(seed, seed + episodes)
-    if progress:
-        from tqdm.auto import tqdm
-
-        seeds = tqdm(seeds, desc=f"{policy_spec} on {scenario}", unit="ep")
-    eps = [run_episode(env, policy, s) for s in seeds]
+    t0 = time.perf_counter()
+    bar = _bar(progress, episodes, f"{policy_spec} on {scenario}")
+    try:
+        eps, batches = evaluate_seeds(policy_spec, scenario, list(range(seed, seed + episodes)), scenario_options,
+                                      env_kwargs, mode, policy=policy, progress=bar)
+    finally:
+        if bar is not None:
+            bar.close()
     result = {
         "policy": policy_spec,
         "scenario": scenario,
         "scenario_options": scenario_options or {},
         "env_kwargs": env_kwargs or {},
         "seeds": [seed, seed + episodes - 1],
-        "summary": summarise(eps),
+        "summary": summarise(eps, batches),
         "episodes": eps,
+        "batched": bool(batches),
+        "batches": batches,
+        "wall_s": time.perf_counter() - t0,
     }
     if out_dir is not None:
         write_json_atomic(Path(out_dir) / "results.json", result)
@@ -162,43 +366,61 @@ def evaluate(
 
 def evaluate_suite(
     policy_spec: str, suite: str, out_dir: str | Path | None = None, progress: bool = True,
-    env_kwargs: dict[str, Any] | None = None, max_episodes: int | None = None,
+    env_kwargs: dict[str, Any] | None = None, max_episodes: int | None = None, mode: str = "auto",
 ) -> dict[str, Any]:
     """Evaluate on a named suite (:mod:`training.suites`): its scenarios and fixed seeds.
 
+    Each suite entry is one :func:`evaluate_seeds` call (one batch for a batched policy).
     Writes ``out_dir/results.json`` (scenario = the suite name; each episode records its
     scenario) if given. ``max_episodes`` truncates each entry's seed list (for quick looks).
     """
-    import nfair_env
-
     from .suites import get_suite
 
+    if max_episodes is not None and (isinstance(max_episodes, bool) or not isinstance(max_episodes, int)
+                                     or max_episodes < 1):
+        raise ValueError(f"max_episodes must be None or an integer >= 1, got {max_episodes!r}")
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     entries = get_suite(suite)
     policy = make_policy(policy_spec)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
     eps: list[dict[str, Any]] = []
-    jobs = [(e, s) for e in entries for s in e.seeds[: max_episodes or None]]
-    it = jobs
-    if progress:
-        from tqdm.auto import tqdm
-
-        it = tqdm(jobs, desc=f"{policy_spec} on {suite}", unit="ep")
-    envs: dict[int, Any] = {}
-    for entry, seed in it:
-        key = id(entry)
-        if key not in envs:
-            envs[key] = nfair_env.parallel_env(scenario=entry.scenario, **{**entry.env_kwargs, **env_kwargs},
-                                               **entry.scenario_options)
-        ep = run_episode(envs[key], policy, seed)
-        ep["scenario"] = entry.scenario
-        eps.append(ep)
+    batches: list[dict[str, Any]] = []
+    t0 = time.perf_counter()
+    bar = _bar(progress, sum(len(e.seeds[: max_episodes or None]) for e in entries), f"{policy_spec} on {suite}")
+    try:
+        for k, entry in enumerate(entries):
+            # a batched policy is made fresh per entry (its memory and counters cover one batch)
+            pol = policy if k == 0 or not is_batched(policy) else make_policy(policy_spec)
+            e_eps, e_batches = evaluate_seeds(policy_spec, entry.scenario, entry.seeds[: max_episodes or None],
+                                              entry.scenario_options, {**entry.env_kwargs, **env_kwargs}, mode,
+                                              policy=pol, progress=bar)
+            for ep in e_eps:
+                ep["scenario"] = entry.scenario
+            for b in e_batches:
+                b["scenario"] = entry.scenario
+            eps += e_eps
+            batches += e_batches
+    finally:
+        if bar is not None:
+            bar.close()
     result = {
         "policy": policy_spec, "scenario": suite, "suite": [e.__dict__ | {"seeds": list(e.seeds)} for e in entries],
-        "env_kwargs": env_kwargs or {}, "seeds": [0, len(eps) - 1], "summary": summarise(eps), "episodes": eps,
+        "env_kwargs": env_kwargs or {}, "seeds": [0, len(eps) - 1], "summary": summarise(eps, batches),
+        "episodes": eps, "batched": bool(batches), "batches": batches, "wall_s": time.perf_counter() - t0,
     }
     if out_dir is not None:
         write_json_atomic(Path(out_dir) / "results.json", result)
     return result
+
+
+def _bar(progress: bool, total: int, desc: str):
+    """A tqdm bar of ``total`` episodes, or None."""
+    if not progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, desc=desc, unit="ep")
 
 
 def format_table(results: list[dict[str, Any]], metrics: list[tuple[str, str]] = TABLE_METRICS) -> str:
