@@ -416,6 +416,6 @@ def test_compare_with_bluesky_script(capsys):
     r = mod.paired(ours, theirs, "x", True, 0.0)
     assert (r["n"], r["win"], r["tie"], r["loss"]) == (3, 1, 1, 1)
     assert r["mean_diff"] == pytest.approx((0.5 + 0.0 - 0.2) / 3)
-    assert mod.main(["--results", str(root / "models" / "scoreboard" / "mvp" / "results.json")]) == 0
+    assert mod.main(["--results", str(root / "models" / "scoreboard" / "atc5" / "mvp" / "results.json")]) == 0
     out = capsys.readouterr().out
     assert "| LoS events |" in out and "| arrival |" in out
