@@ -13,6 +13,7 @@ import numpy as np
 
 from nfair_env.dynamics import clip_controls, controls_to_actions, wrap_angle
 from nfair_env.scenarios.base import Scenario
+from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.state import TrafficState
 
 from .base import actions_dict
@@ -31,6 +32,9 @@ class DirectPolicy:
     limit). Vertical speed: ``w = clip((z_d - z) / dt, tan(alpha_D) u, tan(alpha_C) u)``.
     Horizontal speed: u_d.
 
+    ``controls`` takes one env's (``TrafficState``, ``Scenario``) -> (N, 3) or a batch
+    (``Traffic``, ``ScenarioBatch``) -> (B, N, 3) (:func:`direct_guidance`, one call for all copies).
+
     Args:
         align_radius: horizontal distance (scenario length units) over which the reference
             heading turns into the goal heading; ``None``: max(target_radius,
@@ -38,6 +42,8 @@ class DirectPolicy:
     """
 
     name = "direct"
+    #: ``controls`` takes a whole batch (``training.residual.is_batched``).
+    batched = True
 
     def __init__(self, align_radius: float | None = None) -> None:
         if align_radius is not None and not (np.isfinite(align_radius) and align_radius > 0):
@@ -47,15 +53,22 @@ class DirectPolicy:
     def reset(self, env: "NfairParallelEnv") -> None:
         """Nothing to prepare (stateless)."""
 
-    def controls(self, traffic: TrafficState, scenario: Scenario) -> np.ndarray:
-        """(N, 3) [u, w, omega] in the scenario's units for all slots (zeros where inactive).
+    def controls(self, traffic: Traffic | TrafficState, scenario: ScenarioBatch | Scenario) -> np.ndarray:
+        """[u, w, omega] in the scenarios' units for all slots (zeros where inactive).
 
         Args:
-            traffic: the current :class:`TrafficState`.
-            scenario: its :class:`Scenario` (limits, dt, radii).
+            traffic: a batched :class:`Traffic` (B, N), or one env's :class:`TrafficState` (N,).
+            scenario: the :class:`ScenarioBatch` of ``traffic``, or the env's :class:`Scenario`
+                (anything with ``limits``, ``dt``, ``target_radius`` and ``arrival_radius``).
+
+        Returns:
+            (B, N, 3) for a batch, (N, 3) for a single env.
         """
         r_al = self.align_radius
-        if r_al is None:
+        if isinstance(traffic, Traffic):
+            if r_al is None:
+                r_al = np.maximum(scenario.target_radius, 2.0 * scenario.arrival_radius)[:, None]
+        elif r_al is None:
             r_al = max(scenario.target_radius, 2.0 * scenario.arrival_radius)
         u, w, omega = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al,
                                       scenario.limits, scenario.dt)

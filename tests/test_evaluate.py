@@ -180,9 +180,10 @@ def test_system_path_efficiency_counts_non_arrived_as_zero():
 
 def test_summarise_batch_policy_stats():
     eps = [{"seed": s, "metrics": {"los_count": s, "mean_path_efficiency": None}} for s in range(4)]
-    batches = [{"seeds": [0, 1], "policy_stats": {"steps": 10, "x_rate": 0.5}},
-               {"seeds": [2, 3], "policy_stats": {"steps": 30, "x_rate": 0.25}}]
+    batches = [{"seeds": [0, 1], "policy_stats": {"steps": 10, "x_rate": 0.5, "rise_max": 2.0}},
+               {"seeds": [2, 3], "policy_stats": {"steps": 30, "x_rate": 0.25, "rise_max": 1.0}}]
     out = summarise(eps, batches)
     assert out["los_count"]["mean"] == 1.5 and out["mean_path_efficiency"]["n"] == 0
     assert out["policy.steps"] == {"mean": 10.0, "ci": None, "n": 4}  # 40 calls / 4 episodes
     assert out["policy.x_rate"]["mean"] == pytest.approx(0.375)  # episode-weighted
+    assert out["policy.rise_max"]["mean"] == 2.0

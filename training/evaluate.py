@@ -3,8 +3,10 @@
 Every number comes from the simulator's episode metrics
 (:class:`~nfair_env.metrics.EpisodeMetrics`), computed from the trajectories, never by the
 policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (NF_SPEC §9.1's
-forward-flight variant), "direct" (direct to goal, no avoidance), "mvp" / "mvp-3d"
-(BlueSky-equivalent MVP), or a path to a saved model (``DIR/model.zip``, see
+forward-flight variant), "nf-aircraft" (the faithful law with the turn-to-descend rule for
+aircraft that cannot reverse), "nf-aircraft-atc" (that law with the ATC preset chosen on the
+validation seeds atc5-val: d_s = 20 NM), "direct" (direct to goal, no avoidance), "mvp" /
+"mvp-3d" (BlueSky-equivalent MVP), or a path to a saved model (``DIR/model.zip``, see
 :mod:`training.models`).
 
 Two paths, one set of records (:func:`evaluate_seeds` picks):
@@ -49,15 +51,20 @@ TABLE_METRICS: list[tuple[str, str]] = [
 
 
 def make_policy(spec: str):
-    """A policy from a name ("nf", "nf-forward", "direct", "mvp", "mvp-3d") or a saved-model path."""
+    """A policy from a name ("nf", "nf-forward", "nf-aircraft", "nf-aircraft-atc", "direct", "mvp",
+    "mvp-3d") or a saved-model path."""
     if spec == "nf":
         from baselines.nf_controller import NFPolicy
 
         return NFPolicy()
-    if spec == "nf-forward":
+    if spec in ("nf-forward", "nf-aircraft"):
         from baselines.nf_controller import NFOptions, NFPolicy
 
-        return NFPolicy(options=NFOptions(law="forward"))
+        return NFPolicy(options=NFOptions(law=spec[3:]))
+    if spec == "nf-aircraft-atc":
+        from baselines.nf import nf_aircraft_atc
+
+        return nf_aircraft_atc()
     if spec == "direct":
         from baselines.direct import DirectPolicy
 
@@ -76,7 +83,8 @@ def make_policy(spec: str):
         from .models import load_policy
 
         return load_policy(p)
-    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'direct', 'mvp', 'mvp-3d' or a path to a saved model .zip, got {spec!r}")
+    raise ValueError(f"--policy must be 'nf', 'nf-forward', 'nf-aircraft', 'nf-aircraft-atc', 'direct', 'mvp', "
+                     f"'mvp-3d' or a path to a saved model .zip, got {spec!r}")
 
 
 #: Env settings that are part of a learned policy's interface (decision rate, observation).
@@ -288,8 +296,9 @@ def summarise(episodes: list[dict[str, Any]], batches: list[dict[str, Any]] | No
     """Mean and 95% CI over episodes of every scalar metric (and of the policy's counters).
 
     Policy counters: per episode (sequential path) -> their mean and CI; per batch (batched
-    path) -> ``policy.K`` = the batches' total of K per episode, and ``policy.K_rate`` the
-    batches' rates weighted by their episodes (no CI: one pooled number).
+    path) -> ``policy.K`` = the batches' total of K per episode, ``policy.K_rate`` the
+    batches' rates weighted by their episodes, ``policy.K_max`` the largest (no CI: one
+    pooled number each).
     """
     keys: list[str] = []
     for e in episodes:  # every scalar key of any episode (older records may lack new fields)
@@ -311,6 +320,8 @@ def summarise(episodes: list[dict[str, Any]], batches: list[dict[str, Any]] | No
                 continue
             if k.endswith("_rate"):
                 mean = sum(v * n for v, n in vals) / n_eps
+            elif k.endswith("_max"):  # a maximum over the batch's copies: the largest
+                mean = max(v for v, _ in vals)
             else:
                 mean = sum(v for v, _ in vals) / n_eps
             out[f"policy.{k}"] = {"mean": float(mean), "ci": None, "n": n_eps}
