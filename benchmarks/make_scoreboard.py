@@ -45,13 +45,16 @@ SUITE_ORDER = ("atc5", "atc10", "encounters-atc", "paper-random5", "atc20", "cir
 #: Reference policies: (--policy spec, display name).
 POLICIES = [("direct", "direct to goal (no avoidance)"), ("nf", "NF (faithful law)"),
             ("nf-forward", "NF (forward variant)"), ("nf-aircraft", "NF for aircraft (turn to descend)"),
+            ("nf-aircraft-atc", "NF for aircraft, ATC preset (d_s = 20 NM)"),
             ("mvp", "MVP (BlueSky-equivalent, horizontal)"), ("mvp-3d", "MVP 3D")]
 #: Committed learned models: (directory name, model path, display name, suites).
 LEARNED = [("residual", "models/residual_ppo_atc5/model.zip", "residual PPO on NF (`models/residual_ppo_atc5`)",
             ("atc5",)),
            ("ppo", "models/ppo_atc5/model.zip", "PPO from scratch (`models/ppo_atc5`)", ("atc5",))]
+#: Policies for ATC-unit (SI) scenarios only (a preset in nautical miles).
+ATC_ONLY = {"nf-aircraft-atc"}
 #: Run order: fast (batched) policies first, so a partial run already covers every suite.
-RUN_ORDER = ("mvp", "mvp-3d", "direct", "residual", "ppo", "nf", "nf-aircraft", "nf-forward")
+RUN_ORDER = ("mvp", "mvp-3d", "direct", "nf", "nf-aircraft", "nf-aircraft-atc", "nf-forward", "residual", "ppo")
 BLUESKY = ROOT / "tests" / "data" / "bluesky_mvp_atc5_episodes.json"
 BASELINE = "nf"
 #: Table columns: (summary key, header, format).
@@ -86,6 +89,11 @@ def known_policies() -> list[tuple[str, str, str]]:
         if (ROOT / path).exists():
             out.append((d, path, name))
     return out
+
+
+def is_atc(suite: str) -> bool:
+    """Every scenario of the suite is in ATC (SI) units (the ``*_atc`` families)."""
+    return all(e.scenario.endswith("_atc") for e in SUITES[suite])
 
 
 def seeds_of(suite: str, limit: int | None) -> list[tuple[str, int]]:
@@ -183,8 +191,9 @@ def bluesky_section(out: Path, opts: PairedOptions) -> list[str]:
     return lines
 
 
-def write_markdown(out: Path, pols: list[tuple[str, str, str]], suites: list[str], limits: dict, opts: PairedOptions) -> str:
-    """OUT/<suite>/scoreboard.{md,png} per suite and the combined OUT/scoreboard.md; returns the latter."""
+def write_markdown(out: Path, pols: list[tuple[str, str, str]], suites: list[str], limits: dict, opts: PairedOptions,
+                   per_suite: bool = True) -> str:
+    """The combined OUT/scoreboard.md (returned) and, with ``per_suite``, OUT/<suite>/scoreboard.{md,png}."""
     names = {d: name for d, _, name in pols}
     specs = {d: spec for d, spec, _ in pols}
     md = ["## Scoreboard: every reference policy on every suite", "",
@@ -198,7 +207,7 @@ def write_markdown(out: Path, pols: list[tuple[str, str, str]], suites: list[str
         rows, results = [], []
         for d in [d for d, _, _ in pols]:
             p = out / suite / d / "results.json"
-            if not p.exists():
+            if not p.exists() or (d in ATC_ONLY and not is_atc(suite)):
                 continue
             (r,) = load_results([p])
             r["_dir"] = d
@@ -226,7 +235,8 @@ def write_markdown(out: Path, pols: list[tuple[str, str, str]], suites: list[str
         if any(r["policy"] == BASELINE for r in results):
             pt = paired_table(results, BASELINE, opts, label=label)
             md += [line.replace(f"Difference to `{BASELINE}`", "Δ vs nf") for line in pt]
-            scoreboard([r["_path"] for r in results], out / suite, baseline=BASELINE, options=opts)
+            if per_suite:
+                scoreboard([r["_path"] for r in results], out / suite, baseline=BASELINE, options=opts)
         md.append("")
     md += bluesky_section(out, opts)
     text = "\n".join(md) + "\n"
@@ -274,7 +284,7 @@ def main(argv: list[str] | None = None) -> int:
     eff_limits = {(s, d): lim_of(s, d) for s in suites for d, _, _ in pols}
     order = {d: i for i, d in enumerate(RUN_ORDER)}
     jobs = [(s, d, spec) for d, spec, _ in sorted(pols, key=lambda p: order.get(p[0], 99)) for s in suites
-            if d not in learned_suites or s in learned_suites[d]]
+            if (d not in learned_suites or s in learned_suites[d]) and (d not in ATC_ONLY or is_atc(s))]
     commit = git_commit()
     t_all = time.perf_counter()
     if not args.markdown_only:
@@ -294,7 +304,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"[done] {s} {d}: {time.perf_counter() - t0:.1f} s wall ({'batched' if res['batched'] else 'sequential'}); "
                   f"path eff {sm['mean_path_efficiency']['mean']}, system {sm['system_path_efficiency']['mean']:.4f}, "
                   f"LoS {sm['los_count']['mean']:.3g}, arrival {sm['arrival_rate']['mean']:.3f}", flush=True)
-            write_markdown(out, pols, suites, eff_limits, opts)
+            write_markdown(out, pols, suites, eff_limits, opts, per_suite=False)  # cheap: no plots
     text = write_markdown(out, pols, suites, eff_limits, opts)
     print(f"\nwrote {out / 'scoreboard.md'} ({time.perf_counter() - t_all:.0f} s)", flush=True)
     if args.markdown_only:

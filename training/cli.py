@@ -36,10 +36,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.suite:
         if args.scenario or args.n_aircraft or args.scenario_options:
             raise ValueError("give either --suite or --scenario (with its options), not both")
-        res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes)
+        res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes,
+                             mode=args.mode)
     else:
         res = evaluate(args.policy, args.scenario or "paper5", args.episodes, args.seed, args.out,
-                       _scenario_options(args), env_kwargs)
+                       _scenario_options(args), env_kwargs, mode=args.mode)
     print(format_table([res]))
     extra = {k: v for k, v in res["summary"].items() if k.startswith("policy.")}
     if extra:
@@ -114,6 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int, default=10)
     e.add_argument("--seed", type=int, default=0)
     e.add_argument("--out", default=None, help="directory for results.json")
+    e.add_argument("--mode", default="auto", choices=["auto", "batched", "sequential"],
+                   help="auto: batched policies fly all seeds of a scenario as one batch, others one env per seed")
     e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("reproduce", help="reproduce the seed paper's section VI (figures + claims table)")
