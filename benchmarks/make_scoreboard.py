@@ -67,9 +67,10 @@ COLUMNS = [("collisions", "collisions", "g"), ("los_count", "LoS events", "g"), 
 def git_commit() -> str:
     """HEAD's commit (with "+dirty" when tracked files differ), or "unknown"."""
     try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT, capture_output=True,
-                               text=True, check=True).stdout.strip()
+        run = lambda *a: subprocess.run(["git", *a], cwd=ROOT, capture_output=True, text=True,  # noqa: E731
+                                        check=True).stdout.strip()
+        head = run("rev-parse", "HEAD")
+        dirty = run("status", "--porcelain", "--untracked-files=no")
         return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -114,10 +115,14 @@ def up_to_date(path: Path, suite: str, limit: int | None) -> bool:
     return got == seeds_of(suite, limit) and all(keys <= set(e["metrics"]) for e in r["episodes"])
 
 
+def _rel(path: Path) -> Path:
+    return path.relative_to(ROOT) if path.is_relative_to(ROOT) else path
+
+
 def command(spec: str, suite: str, out: Path, limit: int | None) -> str:
-    rel = out.relative_to(ROOT) if out.is_relative_to(ROOT) else out
+    """The ``nfair evaluate`` command that writes ``out/results.json``."""
     lim = f" --max-episodes {limit}" if limit else ""
-    return f"nfair evaluate --policy {spec} --suite {suite}{lim} --out {rel}"
+    return f"nfair evaluate --policy {spec} --suite {suite}{lim} --out {_rel(out)}"
 
 
 def _cell(s: dict[str, Any] | None, fmt: str) -> str:
@@ -202,7 +207,7 @@ def write_markdown(out: Path, pols: list[tuple[str, str, str]], suites: list[str
           "the same over all aircraft, a non-arrived one counting 0 (so arrival and straightness cannot be traded "
           "unseen). *Δ vs nf*: per-seed differences policy − NF (faithful) on the same seeds, mean ± 95% CI and "
           "wins/ties/losses for the policy. Rows marked † ran on fewer seeds than the suite has (stated). "
-          f"Written by `python benchmarks/make_scoreboard.py` (results under `{out.relative_to(ROOT) if out.is_relative_to(ROOT) else out}/<suite>/<policy>/`).", ""]
+          f"Written by `python benchmarks/make_scoreboard.py` (results under `{_rel(out)}/<suite>/<policy>/`).", ""]
     for suite in suites:
         rows, results = [], []
         for d in [d for d, _, _ in pols]:
@@ -229,7 +234,8 @@ def write_markdown(out: Path, pols: list[tuple[str, str, str]], suites: list[str
             mark = "" if n == full else f" † (first {n} of {full})"
             lim = limits.get((suite, r["_dir"]))
             cells = " | ".join(_cell(r["summary"].get(k), f) for k, _, f in COLUMNS)
-            rows.append(f"| {names[r['_dir']]} | {n}{mark} | {cells} | `{command(specs[r['_dir']], suite, out / suite / r['_dir'], lim)}` |")
+            cmd = command(specs[r["_dir"]], suite, out / suite / r["_dir"], lim)
+            rows.append(f"| {names[r['_dir']]} | {n}{mark} | {cells} | `{cmd}` |")
         md += rows
         label = lambda r: names.get(r.get("_dir"), r["policy"])  # noqa: E731
         if any(r["policy"] == BASELINE for r in results):

@@ -6,8 +6,9 @@ of a batch is bit-identical to the single env seeded s_b, so a policy whose cont
 b depend only on copy b gives identical records. MVP is batched over copies offset on a grid
 for one detection call (baselines/mvp.py ``_detect``): the times to CPA / LoS of copies b > 0
 come from offset positions and differ from the single env's in the last bits, so its
-continuous metrics agree to a relative 1e-9 (measured: <= 2e-13) and its discrete ones
-(LoS events, collisions, arrivals, steps) exactly; a batch of one copy is bit-identical.
+continuous metrics agree to a relative 1e-9 (measured: <= 7.3e-13 on atc5, atc20 and
+paper-random5) and its discrete ones (LoS events, collisions, arrivals, steps) exactly; a
+batch of one copy is bit-identical.
 """
 
 from __future__ import annotations
@@ -84,16 +85,17 @@ def test_batched_direct_is_bit_identical_to_sequential(suite, k, env_kwargs):
         assert max(e["metrics"]["steps"] for e in bat) == env_kwargs["max_steps"]  # truncation reached
 
 
+@pytest.mark.parametrize("policy", ["direct", "nf", "nf-aircraft"])
 @pytest.mark.parametrize("suite,k,env_kwargs", CASES)
-def test_direct_registry_policy_both_paths(suite, k, env_kwargs):
-    """make_policy('direct') on the batched path once it is batched (branch nf), else skipped."""
-    pol = make_policy("direct")
-    if not is_batched(pol):
-        pytest.skip("DirectPolicy is not batched on this branch")
+def test_batched_registry_policies_are_bit_identical(policy, suite, k, env_kwargs):
+    """DirectPolicy and NFPolicy (batched per copy, no cross-copy arithmetic): every field equal."""
+    if not is_batched(make_policy(policy)):
+        pytest.skip(f"{policy} is not batched on this branch")
     scenario, seeds, opts = _entry(suite, k)
-    seq, _ = evaluate_seeds("direct", scenario, seeds, opts, env_kwargs, mode="sequential")
-    bat, _ = evaluate_seeds("direct", scenario, seeds, opts, env_kwargs, mode="batched")
+    seq, _ = evaluate_seeds(policy, scenario, seeds, opts, env_kwargs, mode="sequential")
+    bat, _ = evaluate_seeds(policy, scenario, seeds, opts, env_kwargs)  # auto: batched
     for a, b in zip(seq, bat):
+        assert a["seed"] == b["seed"]
         assert a["metrics"] == b["metrics"]
 
 

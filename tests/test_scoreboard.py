@@ -116,3 +116,45 @@ def test_load_results_reads_old_records_without_new_fields(tmp_path):
     from training.evaluate import format_table
 
     assert "n/a" in format_table([loaded])
+
+
+def _make_scoreboard_module():
+    import importlib.util
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("make_scoreboard", root / "benchmarks" / "make_scoreboard.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_make_scoreboard_script_is_rerunnable(tmp_path, capsys):
+    mod = _make_scoreboard_module()
+    out = tmp_path / "sb"
+    argv = ["--suites", "encounters-atc", "atc5", "--policies", "mvp", "nf", "--limit", "atc5=2", "--out", str(out)]
+    assert mod.main(argv) == 0
+    log = capsys.readouterr().out
+    assert "[run] encounters-atc mvp" in log and "[run] atc5 nf (2 episodes)" in log
+    r = json.loads((out / "atc5" / "nf" / "results.json").read_text())
+    assert r["command"] == f"nfair evaluate --policy nf --suite atc5 --max-episodes 2 --out {out / 'atc5' / 'nf'}"
+    assert r["git_commit"] and len(r["episodes"]) == 2
+    md = (out / "scoreboard.md").read_text()
+    assert "### `atc5`" in md and "2 † (first 2 of 50)" in md and "Δ vs nf, paired by seed" in md
+    assert "BlueSky 1.1.1's own MVP" in md  # the per-seed BlueSky comparison (on the 2 seeds run)
+    assert (out / "encounters-atc" / "scoreboard.png").exists()
+    assert mod.main(argv) == 0  # second run: nothing to do
+    log2 = capsys.readouterr().out
+    assert "[run]" not in log2 and "[up to date] atc5 nf" in log2
+    assert mod.up_to_date(out / "atc5" / "nf" / "results.json", "atc5", 2)
+    assert not mod.up_to_date(out / "atc5" / "nf" / "results.json", "atc5", None)  # all 50 seeds expected
+
+
+def test_make_scoreboard_limits_parse():
+    mod = _make_scoreboard_module()
+    assert mod.parse_limits(["atc20:nf=5", "atc10=3"]) == {("atc20", "nf"): 5, ("atc10", "*"): 3}
+    with pytest.raises(SystemExit):
+        mod.parse_limits(["atc20:nf"])
+    with pytest.raises(SystemExit):
+        mod.parse_limits(["nosuch=3"])
+    assert mod.is_atc("atc5") and not mod.is_atc("paper-random5")
