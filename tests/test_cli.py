@@ -59,7 +59,7 @@ def _bad_cli_cases(tmp_path):
     latin.write_bytes(b'{"policy": "caf\xe9"}')
     empty_run = tmp_path / "empty_run"
     empty_run.mkdir()
-    res = "models/scoreboard/nf/results.json"
+    res = "models/scoreboard/atc5/nf/results.json"
     ev0 = ["evaluate", "--policy", "direct"]
     ev = ev0 + ["--scenario", "head_on", "--episodes", "1"]
     eh = ev0 + ["--scenario", "head_on"]

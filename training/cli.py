@@ -44,12 +44,14 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if args.episodes is not None or args.seed is not None:
             raise ValueError("--episodes and --seed do not apply to --suite (a suite fixes its seeds; "
                              "--max-episodes limits them)")
-        res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes)
+        res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes,
+                             mode=args.mode)
     else:
         if args.max_episodes is not None:
             raise ValueError("--max-episodes applies to --suite only (use --episodes)")
         res = evaluate(args.policy, args.scenario or "paper5", 10 if args.episodes is None else args.episodes,
-                       0 if args.seed is None else args.seed, args.out, _scenario_options(args), env_kwargs)
+                       0 if args.seed is None else args.seed, args.out, _scenario_options(args), env_kwargs,
+                       mode=args.mode)
     print(format_table([res]))
     extra = {k: v for k, v in res["summary"].items() if k.startswith("policy.")}
     if extra:
@@ -131,6 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--episodes", type=int_at_least(1, 10**6), default=None, help="episodes (default 10)")
     e.add_argument("--seed", type=int_at_least(0, MAX_SEED), default=None, help="first seed (default 0)")
     e.add_argument("--out", default=None, help="directory for results.json")
+    e.add_argument("--mode", default="auto", choices=["auto", "batched", "sequential"],
+                   help="auto: batched policies fly all seeds of a scenario as one batch, others one env per seed")
     e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("reproduce", help="reproduce the seed paper's section VI (figures + claims table)")
