@@ -430,6 +430,8 @@ class MVPPolicy:
         name: the policy's name (default "mvp", or "mvp-3d" for ``method="3d"``).
     """
 
+    batched = True  #: controls(traffic, scenarios) takes the whole batch (training.residual, evaluate)
+
     def __init__(self, options: MVPOptions | None = None, name: str | None = None) -> None:
         self.options = options if options is not None else MVPOptions()
         if not isinstance(self.options, MVPOptions):

@@ -31,6 +31,51 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return (np.asarray(a) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+def expi(angle: np.ndarray) -> np.ndarray:
+    """``exp(i angle)`` as a complex array (from cos and sin: cheaper than complex-scalar arithmetic)."""
+    e = np.empty(np.shape(angle), np.complex128)
+    e.real = np.cos(angle)
+    e.imag = np.sin(angle)
+    return e
+
+
+def arc_chord(u: np.ndarray, omega: np.ndarray, dt: float, ones: np.ndarray | None = None):
+    """The held controls' arc over one step ``dt``: (chord length, half turn).
+
+    ``chord = u dt sinc(omega dt / 2)`` (the straight line at omega = 0), ``half = omega dt / 2``.
+    The planar displacement of model (1) over ``dt`` is exactly the chord along the
+    mid-step heading ``phi + half``; the heading turns by ``2 half``.
+
+    Args:
+        u, omega: (...,) held controls. dt: time step. ones: optional (...,) array of ones
+            (reused work array).
+    """
+    half = np.multiply(omega, 0.5 * dt, dtype=np.float64)
+    out = np.ones_like(half) if ones is None else ones.copy()
+    sinc = np.divide(np.sin(half), half, out=out, where=half != 0.0)
+    chord = np.multiply(u, dt, dtype=np.float64)
+    chord *= sinc
+    return chord, half
+
+
+def advance_on_arc(pxy: np.ndarray, heading: np.ndarray, chord: np.ndarray, half: np.ndarray) -> np.ndarray:
+    """Move complex horizontal positions ``pxy = x + iy`` along their arcs, in place; return the new headings.
+
+    Args:
+        pxy: (...,) complex positions (a view into the position array is updated in place).
+        heading: (...,) rad. chord, half: :func:`arc_chord`'s (already zero where an aircraft
+            does not move).
+
+    Returns:
+        (...,) the headings after the step, wrapped to [-pi, pi).
+    """
+    mid = heading + half
+    pxy += expi(mid) * chord
+    mid += half
+    mid += np.pi
+    return np.subtract(np.mod(mid, 2.0 * np.pi, out=mid), np.pi, out=mid)
+
+
 def step_dynamics(
     pos: np.ndarray, heading: np.ndarray, u: np.ndarray, w: np.ndarray, omega: np.ndarray, dt: float
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -38,6 +83,7 @@ def step_dynamics(
 
     The planar displacement of the arc is its chord: length ``u dt sinc(omega dt / 2)``
     along the mid-step heading ``phi + omega dt / 2`` (exact; the straight line at omega = 0).
+    The simulator runs the same two functions (:func:`arc_chord`, :func:`advance_on_arc`).
 
     Args:
         pos: (..., 3) positions. heading: (...,) rad. u, w: (...,) length/time.
@@ -46,15 +92,12 @@ def step_dynamics(
     Returns:
         (new_pos (..., 3), new_heading (...,) wrapped to [-pi, pi)).
     """
-    half = np.multiply(omega, 0.5 * dt, dtype=np.float64)
-    sinc = np.divide(np.sin(half), half, out=np.ones_like(half), where=half != 0.0)
-    chord = np.multiply(u, dt) * sinc
-    mid = heading + half
-    new_pos = np.array(pos, dtype=np.float64, copy=True)
-    new_pos[..., 0] += chord * np.cos(mid)
-    new_pos[..., 1] += chord * np.sin(mid)
+    new_pos = np.array(pos, dtype=np.float64, copy=True, order="C")
+    chord, half = arc_chord(np.broadcast_to(u, np.shape(heading)), np.broadcast_to(omega, np.shape(heading)), dt)
+    pxy = new_pos[..., :2].view(np.complex128)[..., 0]
+    new_heading = advance_on_arc(pxy, np.asarray(heading, dtype=np.float64), chord, half)
     new_pos[..., 2] += np.multiply(w, dt)
-    return new_pos, wrap_angle(mid + half)
+    return new_pos, new_heading
 
 
 def clip_controls(
@@ -76,21 +119,38 @@ def clip_controls(
     return u, w, omega
 
 
+def action_map_tables(limits: AircraftLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The piecewise-linear action map as three (..., N, 3) tables: (base, hi, lo).
+
+    ``[u, alpha, omega] = base + a * (hi if a >= 0 else lo)`` per component, with
+    base = [u_d, 0, 0], hi = [u_max - u_d, alpha_C, omega_max], lo = [u_d - u_min, -alpha_D, omega_max].
+    ``limits``: :class:`AircraftLimits` (N,) or a batched ``BatchLimits`` (B, N).
+    """
+    ud = np.asarray(limits.u_desired, dtype=np.float64)
+    zero = np.zeros_like(ud)
+    base = np.stack([ud, zero, zero], axis=-1)
+    hi = np.stack([limits.u_max - ud, limits.climb_limit, limits.omega_max], axis=-1)
+    lo = np.stack([ud - limits.u_min, -limits.descent_limit, limits.omega_max], axis=-1)
+    return base, hi, lo
+
+
+def apply_action_map(actions: np.ndarray, base: np.ndarray, hi: np.ndarray, lo: np.ndarray) -> np.ndarray:
+    """(..., N, 3) packed physical commands [u, alpha, omega] from actions (clipped to [-1, 1] first)."""
+    a = np.minimum(np.maximum(actions, -1.0), 1.0)
+    return base + a * np.where(a >= 0.0, hi, lo)
+
+
 def actions_to_controls(actions: np.ndarray, limits: AircraftLimits) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Map actions (..., N, 3) in [-1, 1] onto feasible controls (u, w, omega), each (..., N).
 
     ``limits`` may be an :class:`AircraftLimits` (N,) or a batched
-    :class:`~nfair_env.sim.state.BatchLimits` (B, N).
-
-    Values outside [-1, 1] are clipped first. See the module docstring for the map.
+    :class:`~nfair_env.sim.state.BatchLimits` (B, N). Values outside [-1, 1] are clipped
+    first. See the module docstring for the map (:func:`action_map_tables`,
+    :func:`apply_action_map`: the simulator's own path).
     """
-    a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-    a0, a1 = a[..., 0], a[..., 1]
-    u = limits.u_desired + a0 * np.where(a0 >= 0, limits.u_max - limits.u_desired, limits.u_desired - limits.u_min)
-    alpha = a1 * np.where(a1 >= 0, limits.climb_limit, -limits.descent_limit)
-    w = np.tan(alpha) * np.abs(u)
-    omega = a[..., 2] * limits.omega_max
-    return u, w, omega
+    phys = apply_action_map(np.asarray(actions, dtype=np.float64), *action_map_tables(limits))
+    u, alpha, omega = phys[..., 0], phys[..., 1], phys[..., 2]
+    return u, np.tan(alpha) * np.abs(u), omega
 
 
 def controls_to_actions(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits: AircraftLimits) -> np.ndarray:

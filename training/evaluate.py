@@ -72,10 +72,7 @@ def make_policy(spec: str):
     if spec in ("mvp", "mvp-3d"):
         from baselines.mvp import MVPOptions, MVPPolicy
 
-        pol = MVPPolicy(MVPOptions(method="horizontal" if spec == "mvp" else "3d"))
-        if not hasattr(pol, "batched"):  # its controls(traffic, scenarios) is batched (baselines/mvp.py)
-            pol.batched = True
-        return pol
+        return MVPPolicy(MVPOptions(method="horizontal" if spec == "mvp" else "3d"))
     p = Path(spec)
     if p.suffix == ".zip" or p.is_dir():
         if not (p.exists() or p.with_suffix(".zip").exists()):

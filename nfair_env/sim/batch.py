@@ -36,12 +36,12 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from ..config import EnvConfig
-from ..dynamics import actions_to_controls, limit_violations, step_dynamics, wrap_angle
+from ..dynamics import action_map_tables, advance_on_arc, apply_action_map, arc_chord, wrap_angle
 from ..metrics import SEPARATION_CAP, EpisodeMetrics, MetricsAccumulator
 from ..observations import build_observations, observation_size
 from ..rewards import TERM_INDEX, RewardAccumulator
 from ..scenarios import Scenario, make_scenario
-from .kernels import DENSE_MAX_N, dense_relative, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
+from .kernels import DENSE_MAX_N, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
 from .scratch import Scratch
 from .state import ScenarioBatch, Traffic
 
@@ -88,14 +88,6 @@ class StepOutput:
 def _cnz(x: np.ndarray) -> int:
     """Number of True entries (``count_nonzero`` without an axis: much cheaper than ``any``/``all`` on small arrays)."""
     return np.count_nonzero(x)
-
-
-def _expi(angle: np.ndarray) -> np.ndarray:
-    """``exp(i angle)`` as a complex array, from cos and sin (cheaper than complex-scalar arithmetic)."""
-    e = np.empty(angle.shape, np.complex128)
-    e.real = np.cos(angle)
-    e.imag = np.sin(angle)
-    return e
 
 
 def _norm3(v: np.ndarray) -> np.ndarray:
@@ -296,10 +288,8 @@ class Simulator:
         ud = lim.u_desired
         sensing = float(self.scenarios.sensing_radius[b])
         self._inv_step[b] = 1.0 / (ud * sc.dt)
-        # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.actions_to_controls)
-        self._act_base[b] = np.stack([ud, np.zeros_like(ud), np.zeros_like(ud)], axis=-1)
-        self._act_hi[b] = np.stack([lim.u_max - ud, lim.climb_limit, lim.omega_max], axis=-1)
-        self._act_lo[b] = np.stack([ud - lim.u_min, -lim.descent_limit, lim.omega_max], axis=-1)
+        # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.action_map_tables)
+        self._act_base[b], self._act_hi[b], self._act_lo[b] = action_map_tables(lim)
         # limit check on the applied [u, alpha, omega], with dynamics.limit_violations' tolerance
         tol_u = 1e-9 * np.maximum(np.abs(lim.u_max), np.abs(lim.u_min))
         self._lim_lo[b] = np.stack([lim.u_min - tol_u, lim.descent_limit * (1 + 1e-9), -lim.omega_max * (1 + 1e-9)], -1)
@@ -437,9 +427,8 @@ class Simulator:
         all_active = _cnz(fly) == fly.size
         b_, n = fly.shape
         dt = sb.dt
-        # ---- action map (nfair_env.dynamics.actions_to_controls, on the packed (B, N, 3) array)
-        a = np.minimum(np.maximum(actions, -1.0), 1.0)
-        phys = self._act_base + a * np.where(a >= 0.0, self._act_hi, self._act_lo)  # [u, alpha, omega]
+        # ---- action map (nfair_env.dynamics, on the packed (B, N, 3) array with the cached tables)
+        phys = apply_action_map(actions, self._act_base, self._act_hi, self._act_lo)  # [u, alpha, omega]
         if not all_active:
             phys *= fly[..., None]
         u, alpha, om = phys[..., 0], phys[..., 1], phys[..., 2]
@@ -459,10 +448,7 @@ class Simulator:
         rates[..., 1] = dt
         np.multiply(aw <= self._level_tol, dt, out=rates[..., 2])
         np.multiply(dev, dt, out=rates[..., 3:6])
-        half = om * (0.5 * dt)
-        sinc = np.divide(np.sin(half), half, out=self._ones.copy(), where=half != 0.0)
-        chord = u * dt
-        chord *= sinc
+        chord, half = arc_chord(u, om, dt, self._ones)
         dz = w * dt
         # ---- substeps
         terms = self.rewards.terms
@@ -474,14 +460,10 @@ class Simulator:
         k_done = 0
         pxy, pz, gxy, gz = self._pxy, self._pz, self._gxy, self._gz
         for _ in range(self.config.substeps):
-            # model (1), exact: the chord of the arc along the mid-step heading (dynamics.step_dynamics)
-            mid = tr.heading + half
+            # model (1), exact: the chord of the arc along the mid-step heading (nfair_env.dynamics)
             if all_active:
-                pxy += _expi(mid) * chord
+                tr.heading = advance_on_arc(pxy, tr.heading, chord, half)
                 pz += dz
-                mid += half
-                mid += np.pi
-                tr.heading = np.subtract(np.mod(mid, 2.0 * np.pi, out=mid), np.pi, out=mid)
                 n_alive += 1
                 k_done += 1
                 tr.time += dt
@@ -490,9 +472,9 @@ class Simulator:
                 if not _cnz(alive):
                     break
                 ffly = fly.astype(np.float64)
-                pxy += _expi(mid) * (chord * ffly)
+                new_heading = advance_on_arc(pxy, tr.heading, chord * ffly, half)
                 pz += dz * ffly
-                tr.heading = np.where(fly, (mid + half + np.pi) % (2.0 * np.pi) - np.pi, tr.heading)
+                tr.heading = np.where(fly, new_heading, tr.heading)
                 n_alive += alive
                 n_fly += ffly
                 tr.time += dt * alive
