@@ -11,7 +11,8 @@ Rows (N aircraft per copy, E env copies, one VecEnv slot per aircraft):
 * ``SAC learn`` (not with ``--quick``): SB3 SAC (64x64, 4 gradient steps per env step);
 * ``PPO learn on a zero-cost VecEnv``: the same PPO on a VecEnv of the same shapes whose step
   costs nothing (zeros, no episode ends): the ceiling SB3 itself allows. The PPO rows are
-  also given as a fraction of it.
+  also given as a fraction of it. Every learn row is the best of ``repeats`` runs (the rates
+  move by +-15% between runs on a shared 2-core machine).
 
 Outside reference (not measured here, SuperSuit is not installed): the issue quotes ~6.8k
 agent-steps/s for the SuperSuit ``pettingzoo_env_to_vec_env_v1`` route on this machine class.
@@ -172,20 +173,20 @@ def main(argv=None) -> None:
         venv_nf = make_training_env(args.scenario, E, kw, residual=True, reference="nf")
         r, s = best_of(lambda: bench_vecenv(venv_nf, steps), rep)
         rows.append(("NfairVecEnv.step + NF residual hook", r, s))
-    r, s = bench_learn("ppo", NfairVecEnv(args.scenario, n_envs=E, env_kwargs=kw), learn_ts)
+    r, s = best_of(lambda: bench_learn("ppo", NfairVecEnv(args.scenario, n_envs=E, env_kwargs=kw), learn_ts), rep)
     rows.append((f"PPO learn ({learn_ts} steps)", r, s))
     if have_nf:
-        r, s = bench_learn("ppo", make_training_env(args.scenario, E, kw, residual=True, reference="nf"),
-                           learn_ts, residual=True)
+        r, s = best_of(lambda: bench_learn("ppo", make_training_env(args.scenario, E, kw, residual=True, reference="nf"),
+                                           learn_ts, residual=True), rep)
         rows.append((f"PPO residual-NF learn ({learn_ts} steps)", r, s))
     base = NfairVecEnv(args.scenario, n_envs=E, env_kwargs=kw)
-    ceiling, s = bench_learn("ppo", ZeroCostVecEnv(base.num_envs, base.observation_space, base.action_space),
-                             learn_ts)
+    ceiling, s = best_of(lambda: bench_learn("ppo", ZeroCostVecEnv(base.num_envs, base.observation_space,
+                                                                    base.action_space), learn_ts), rep)
     rows.append(("PPO learn, zero-cost VecEnv (ceiling)", ceiling, s))
     if have_nf:
         res_space = make_training_env(args.scenario, E, kw, residual=True, reference="nf").observation_space
-        ceiling_r, s = bench_learn("ppo", ZeroCostVecEnv(base.num_envs, res_space, base.action_space), learn_ts,
-                                   residual=True)
+        ceiling_r, s = best_of(lambda: bench_learn("ppo", ZeroCostVecEnv(base.num_envs, res_space, base.action_space),
+                                                   learn_ts, residual=True), rep)
         rows.append(("PPO residual learn, zero-cost VecEnv (ceiling)", ceiling_r, s))
     if not args.quick:
         sac_ts = E * N * 300
