@@ -19,6 +19,7 @@ from .sim.batch import OUTCOME_NAMES, Simulator
 from .sim.kernels import DENSE_MAX_N  # noqa: F401  (re-exported: the dense/sparse threshold)
 from .global_state import global_state_from, state_space
 from .state import TrafficState
+from .validation import InputError, require_action_values
 
 
 class NfairParallelEnv(ParallelEnv):
@@ -199,16 +200,19 @@ class NfairParallelEnv(ParallelEnv):
         arr = self._actions
         arr.fill(0.0)
         idx = [self._index[a] for a in live]
-        try:
-            stacked = np.asarray([actions[a] for a in live], dtype=np.float64)
-        except (TypeError, ValueError) as exc:
-            raise ValueError(f"every action must be a numeric array of shape (3,): {exc}") from None
-        if stacked.shape != (len(live), 3):
-            bad = next(a for a in live if np.shape(actions[a]) != (3,))
-            raise ValueError(f"action of {bad} must have shape (3,), got {np.shape(actions[bad])}")
+        vals = [actions[a] for a in live]
+        if all(type(v) is np.ndarray and v.dtype.kind in "fiu" and v.shape == (3,) for v in vals):
+            stacked = np.asarray(vals, dtype=np.float64)  # the common case: float arrays of shape (3,)
+        else:
+            rows = [require_action_values(f"action of {a}", v) for a, v in zip(live, vals)]
+            bad = next((a for a, r in zip(live, rows) if r.shape != (3,)), None)
+            if bad is not None:
+                raise InputError(f"action of {bad}", f"action of {bad} must have shape (3,), "
+                                                     f"got {np.shape(actions[bad])}")
+            stacked = np.asarray(rows, dtype=np.float64).reshape(len(live), 3)
         if np.count_nonzero(np.isfinite(stacked)) != stacked.size:
-            bad = next(a for a in live if not np.all(np.isfinite(np.asarray(actions[a], dtype=float))))
-            raise ValueError(f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
+            bad = next(a for a, r in zip(live, stacked) if not np.isfinite(r).all())
+            raise InputError(f"action of {bad}", f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
         if len(idx) == self.n_slots:
             arr[0] = stacked
         else:
@@ -301,7 +305,7 @@ class NfairParallelEnv(ParallelEnv):
             (True only on the step a slot ends), infos {slot: dict} for slots that ended.
         """
         self._require_reset()
-        a = np.asarray(actions, dtype=np.float64)
+        a = require_action_values("actions", actions)
         if a.shape != (self.n_slots, 3):
             raise ValueError(f"actions must have shape ({self.n_slots}, 3), got {a.shape}")
         if not np.all(np.isfinite(a)):

@@ -186,10 +186,10 @@ def require_mapping(name: str, value: Any, *, allowed_keys: Iterable[str] | None
     return dict(value)
 
 
-def _has_non_number(value: Any, depth: int = 0) -> Any:
-    """The first leaf of a nested list/tuple that is not a real number (None if all are)."""
+def _has_non_number(value: Any, depth: int = 0) -> tuple | None:
+    """``(leaf,)`` for the first leaf of a nested list/tuple that is not a real number (None if all are)."""
     if depth > 4:
-        return value
+        return (value,)
     if isinstance(value, (list, tuple)):
         for v in value:
             bad = _has_non_number(v, depth + 1)
@@ -197,8 +197,8 @@ def _has_non_number(value: Any, depth: int = 0) -> Any:
                 return bad
         return None
     if isinstance(value, np.ndarray):
-        return None if value.dtype.kind in "iuf" else value
-    return None if is_real_number(value) else value
+        return None if value.dtype.kind in "iuf" else (value,)
+    return None if is_real_number(value) else (value,)
 
 
 def require_array(
@@ -230,7 +230,7 @@ def require_array(
     else:
         bad = _has_non_number(value)
         if bad is not None:
-            raise InputError(name, f"{name} must be {allowed}; {describe(bad)} is not a number")
+            raise InputError(name, f"{name} must be {allowed}; {describe(bad[0])} is not a number")
         try:
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError, OverflowError):
@@ -258,6 +258,27 @@ def require_array(
             raise InputError(name, f"{name} must be {text}, got {float(out.ravel()[k])!r} at flat index {k}")
     out.setflags(write=False)
     return out
+
+
+def require_action_values(name: str, value: Any) -> np.ndarray:
+    """``value`` as a float64 array of real numbers (any shape; shape and finiteness are the caller's).
+
+    Rejects bools, strings, complex numbers, ``None`` and objects (they would otherwise be
+    coerced: ``"1e5"`` -> 1e5, ``True`` -> 1, ``1+2j`` -> 1 with a warning), and integers too
+    large for a float, each with an :class:`InputError` naming ``name``.
+    """
+    if isinstance(value, np.ndarray):
+        if value.dtype.kind not in "iuf":
+            raise InputError(name, f"{name} must be real numbers, got an array of dtype {value.dtype}")
+        return value.astype(np.float64, copy=False)
+    bad = _has_non_number(value)
+    if bad is not None:
+        raise InputError(name, f"{name} must be real numbers; {describe(bad[0])} is not one")
+    try:
+        return np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(name, f"{name} must be a numeric array of finite floats (not ragged, no value beyond "
+                               f"float range), got {describe(value)}") from None
 
 
 def json_depth_ok(value: Any, max_depth: int = 32) -> bool:

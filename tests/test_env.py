@@ -106,7 +106,7 @@ def test_leaving_workspace_terminates():
         ({"aircraft_0": np.zeros(2), "aircraft_1": np.zeros(3)}, "shape"),
         ({"aircraft_0": np.array([0, np.nan, 0]), "aircraft_1": np.zeros(3)}, "finite"),
         ({"aircraft_0": np.array([0, np.inf, 0]), "aircraft_1": np.zeros(3)}, "finite"),
-        ({"aircraft_0": "abc", "aircraft_1": np.zeros(3)}, "numeric|shape"),
+        ({"aircraft_0": "abc", "aircraft_1": np.zeros(3)}, "real numbers"),
     ],
 )
 def test_bad_actions_raise(actions, match):

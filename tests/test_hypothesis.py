@@ -33,8 +33,11 @@ from nfair_env.validation import InputError  # noqa: E402
 
 #: NFAIR_HYPOTHESIS_SCALE=10 runs ten times the examples (a longer bug hunt than CI's).
 SCALE = max(1, int(os.environ.get("NFAIR_HYPOTHESIS_SCALE", "1")))
-SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                                                      HealthCheck.function_scoped_fixture])
+# Derandomized by default, so that CI runs the same examples every time (a property failure is
+# a bug to fix, not a flaky build); NFAIR_HYPOTHESIS_RANDOM=1 explores new examples.
+SETTINGS = dict(deadline=None, derandomize=os.environ.get("NFAIR_HYPOTHESIS_RANDOM", "0") != "1",
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                                       HealthCheck.function_scoped_fixture])
 
 # ----------------------------------------------------------------------------- strategies
 #: any JSON value (floats include NaN and +/-inf, as Python's json module reads them)

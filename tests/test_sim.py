@@ -228,3 +228,54 @@ def test_vector_env_state_matches_env_state():
         env.reset(seed=seed)
         np.testing.assert_array_equal(st[b], env.state())
         assert venv.single_state_space.contains(st[b])
+
+
+BAD_ACTIONS = [
+    ([10**400, 0, 0], "action of aircraft_0"),         # beyond float range (was OverflowError)
+    (["1e5", "0", "0"], "real numbers"),                # numeric strings (were coerced)
+    ([1 + 2j, 0, 0], "real numbers"),                   # complex (lost its imaginary part)
+    (np.array([True, False, True]), "dtype bool"),      # bool arrays (were 1.0 / 0.0)
+    ([True, 0, 0], "real numbers"),                     # a bool in a list
+    (None, "real numbers"),
+    ([[0, 0], [0]], "action of aircraft_0"),            # ragged
+    (np.zeros(4), "shape"),
+    ([np.nan, 0, 0], "finite"),
+    (np.array([0, np.inf, 0]), "finite"),
+]
+
+
+@pytest.mark.parametrize("bad,match", BAD_ACTIONS)
+def test_env_step_rejects_bad_actions_and_changes_nothing(bad, match):
+    env = nfair_env.parallel_env("paper5")
+    env.reset(seed=0)
+    before = env.traffic.pos.copy()
+    acts = {a: np.zeros(3, np.float32) for a in env.agents}
+    acts["aircraft_0"] = bad
+    with pytest.raises(ValueError, match=match):
+        env.step(acts)
+    np.testing.assert_array_equal(env.traffic.pos, before)
+    assert env.agents == env.possible_agents
+    env.step({a: np.zeros(3, np.float32) for a in env.agents})  # still usable
+
+
+@pytest.mark.parametrize("bad", [np.zeros((2, 5, 3), bool), np.zeros((2, 5, 3), complex),
+                                 np.full((2, 5, 3), "0"), [[[10**400] * 3] * 5] * 2])
+def test_vector_and_slot_steps_reject_non_real_actions(bad):
+    venv = nfair_env.vector_env("paper5", num_envs=2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="actions"):
+        venv.step(bad)
+    env = nfair_env.parallel_env("paper5")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="actions"):
+        env.step_slots(np.asarray(bad, dtype=object)[0] if isinstance(bad, list) else bad[0])
+
+
+def test_sb3_vecenv_rejects_nan_actions():
+    pytest.importorskip("stable_baselines3")
+    from training.vec_env import NfairVecEnv
+
+    venv = NfairVecEnv("paper5", n_envs=1, seed=0)
+    venv.reset()
+    with pytest.raises(ValueError, match="finite"):
+        venv.step(np.full((5, 3), np.nan, np.float32))

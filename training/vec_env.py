@@ -194,12 +194,19 @@ class NfairVecEnv(VecEnv):
 
     # ------------------------------------------------------------------ step
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.float64).reshape(self.n_copies, self.n_aircraft, 3)
+        from nfair_env.validation import InputError, require_action_values
+
+        a = require_action_values("actions", actions)
+        if a.size != self.num_envs * 3:
+            raise InputError("actions", f"actions must have {self.num_envs} rows of 3, got shape {a.shape}")
+        if np.count_nonzero(np.isfinite(a)) != a.size:
+            raise InputError("actions", "actions must be finite (no NaN or inf)")
+        self._actions = a.reshape(self.n_copies, self.n_aircraft, 3)
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("call step_async() before step_wait()")
-        sim, hook, n = self.sim, self.hook, self.n_aircraft
+        sim, hook = self.sim, self.hook
         acts = np.minimum(np.maximum(self._actions, -1.0), 1.0)
         self._actions = None
         acts = hook.transform(sim, acts)

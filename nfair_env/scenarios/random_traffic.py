@@ -100,11 +100,13 @@ def random_traffic(
     n_aircraft = require_int("n_aircraft", n_aircraft, min_value=2, max_value=MAX_AIRCRAFT)
     min_start_sep = require_real("min_start_sep", min_start_sep, min_value=1.0, max_value=100.0)
     d = frame_defaults(units)
-    # the draw uses one (the largest) protected zone; per-aircraft values are checked by Scenario
+    # the draw uses one (the largest) protected zone; per-aircraft values are checked by Scenario.
+    # A zone below 1e-6 of the frame's default is meaningless (and would underflow the
+    # conflict test's relative floors).
     sh = float(np.max(require_array("sep_h", overrides.get("sep_h", d["sep_h"]), (n_aircraft,),
-                                    min_value=0.0, min_open=True)))
+                                    min_value=1e-6 * float(d["sep_h"]))))
     sv = float(np.max(require_array("sep_v", overrides.get("sep_v", d["sep_v"]), (n_aircraft,),
-                                    min_value=0.0, min_open=True)))
+                                    min_value=1e-6 * float(d["sep_v"]))))
     speed = float(d["limits"]["u_desired"])
     if units == "normalised":
         if density is not None:

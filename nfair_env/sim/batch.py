@@ -42,6 +42,7 @@ from ..observations import build_observations, observation_size
 from ..rewards import TERM_INDEX, RewardAccumulator
 from ..scenarios import Scenario, make_scenario
 from .kernels import DENSE_MAX_N, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
+from ..validation import require_action_values
 from .scratch import Scratch
 from .state import ScenarioBatch, Traffic
 
@@ -377,7 +378,7 @@ class Simulator:
             RuntimeError: before the first reset.
         """
         self.require_reset()
-        a = np.asarray(actions, dtype=np.float64)
+        a = require_action_values("actions", actions)
         if a.shape != (self.num_envs, self.n_aircraft, 3):
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.n_aircraft}, 3), got {a.shape}")
         if _cnz(np.isfinite(a)) != a.size:
