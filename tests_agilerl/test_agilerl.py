@@ -17,15 +17,17 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def early_finishers() -> Scenario:
-    """3 aircraft; aircraft 0 starts 0.001 from its goal (arrives on step 1 whatever it does),
-    aircraft 1 and 2 fly on, so every episode has an aircraft frozen for most of it."""
-    lim = AircraftLimits.broadcast(3, u_min=-2e-3, u_max=2e-3, u_desired=5e-4, omega_max=0.05,
-                                   climb_limit=np.deg2rad(15), descent_limit=np.deg2rad(-20), radius=0.025)
+    """3 aircraft; aircraft 0 arrives on step 6 whatever it does (speed 4.9e-4 to 5e-4 per step,
+    turns <= 1e-4 rad per step, 0.01275 from its goal, arrival radius 0.01), aircraft 1 and 2
+    fly on, so every longer episode has an aircraft frozen for part of it."""
+    lim = AircraftLimits.broadcast(3, u_min=[4.9e-4, -2e-3, -2e-3], u_max=[5e-4, 2e-3, 2e-3], u_desired=5e-4,
+                                   omega_max=[1e-4, 0.05, 0.05], climb_limit=np.deg2rad(15),
+                                   descent_limit=np.deg2rad(-20), radius=0.025)
     return Scenario(
         name="early_finishers",
         start_pos=np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]),
         start_heading=np.array([0.0, np.pi, -np.pi / 2]),
-        goal_pos=np.array([[0.001, 0.0, 0.0], [-0.6, 0.0, 0.0], [0.0, -0.6, 0.0]]),
+        goal_pos=np.array([[0.01275, 0.0, 0.0], [-0.6, 0.0, 0.0], [0.0, -0.6, 0.0]]),
         goal_heading=np.array([0.0, np.pi, -np.pi / 2]),
         limits=lim, sep_h=0.05, sep_v=0.05, lookahead=100.0, workspace=Workspace("sphere", (0, 0, 0), 1.0),
         dt=1.0, max_steps=500, target_radius=0.01, arrival_radius=0.01,
@@ -36,22 +38,22 @@ def early_finishers() -> Scenario:
 def test_async_vec_env_keeps_every_agent_and_resets():
     from agilerl.vector.pz_async_vec_env import AsyncPettingZooVecEnv
 
-    env = AsyncPettingZooVecEnv([lambda: nfair_env.parallel_env(scenario=early_finishers(), max_cycles=5,
+    env = AsyncPettingZooVecEnv([lambda: nfair_env.parallel_env(scenario=early_finishers(), max_cycles=9,
                                                                 keep_finished_agents=True)] * 2)
     try:
         obs, _ = env.reset(seed=0)
         rng = np.random.default_rng(0)
-        for t in range(12):  # 2 episodes of 5 steps and a bit
+        for t in range(20):  # 2 episodes of 9 steps and a bit
             act = {a: rng.uniform(-1, 1, (2, 3)).astype(np.float32) for a in env.possible_agents}
             obs, rew, term, trunc, info = env.step(act)
             for a in env.possible_agents:  # no NaN placeholders: every agent stays listed
                 assert np.all(np.isfinite(obs[a])) and np.all(np.isfinite(rew[a]))
-            k = t % 5  # step within the episode
-            assert np.all(term["aircraft_0"] == 1)  # arrived on the first step; the flag stays set
-            if k >= 1:
+            k = t % 9  # step within the episode
+            assert np.all(term["aircraft_0"] == (k >= 5))  # arrives on the 6th step; the flag stays set
+            if k >= 6:
                 assert np.all(rew["aircraft_0"] == 0.0)  # frozen: no reward
-            # aircraft 1 and 2 are truncated on the 5th step (then the copies reset), not before
-            assert np.all(trunc["aircraft_1"] == (k == 4)) and np.all(trunc["aircraft_2"] == (k == 4))
+            # aircraft 1 and 2 are truncated on the 9th step (then the copies reset), not before
+            assert np.all(trunc["aircraft_1"] == (k == 8)) and np.all(trunc["aircraft_2"] == (k == 8))
     finally:
         env.close()
 

@@ -14,16 +14,24 @@ from nfair_env.scenarios import AircraftLimits, Scenario, Workspace  # noqa: E40
 from nfair_env.wrappers.rllib import NfairMultiAgentEnv, shared_policy_ppo_config  # noqa: E402
 
 
-def arrive_at_step_one() -> Scenario:
-    """Aircraft 0 starts 0.001 from its goal (arrival radius 0.01, at most 0.002 flown per step):
-    it arrives on step 1 whatever it does; aircraft 1 and 2 are far from theirs."""
-    lim = AircraftLimits.broadcast(3, u_min=-2e-3, u_max=2e-3, u_desired=5e-4, omega_max=0.05,
-                                   climb_limit=np.deg2rad(15), descent_limit=np.deg2rad(-20), radius=0.025)
+#: The env step on which aircraft 0 of :func:`arrive_at_step_six` arrives, whatever it does.
+ARRIVAL_STEP = 6
+
+
+def arrive_at_step_six() -> Scenario:
+    """Aircraft 0 arrives on step 6 whatever its actions: it flies 4.9e-4 to 5e-4 per step
+    (its speed range), turns at most 1e-4 rad per step, and starts 0.01275 from its goal
+    (arrival radius 0.01): 5 steps cover at most 0.0025, 6 at least 0.00294. A valid scenario
+    cannot make it arrive on step 1 (the goal must lie beyond arrival radius + one substep).
+    Aircraft 1 and 2 are far from their goals."""
+    lim = AircraftLimits.broadcast(3, u_min=[4.9e-4, -2e-3, -2e-3], u_max=[5e-4, 2e-3, 2e-3], u_desired=5e-4,
+                                   omega_max=[1e-4, 0.05, 0.05], climb_limit=np.deg2rad(15),
+                                   descent_limit=np.deg2rad(-20), radius=0.025)
     return Scenario(
-        name="arrive_at_step_one",
+        name="arrive_at_step_six",
         start_pos=np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]),
         start_heading=np.array([0.0, np.pi, -np.pi / 2]),
-        goal_pos=np.array([[0.001, 0.0, 0.0], [-0.6, 0.0, 0.0], [0.0, -0.6, 0.0]]),
+        goal_pos=np.array([[0.01275, 0.0, 0.0], [-0.6, 0.0, 0.0], [0.0, -0.6, 0.0]]),
         goal_heading=np.array([0.0, np.pi, -np.pi / 2]),
         limits=lim, sep_h=0.05, sep_v=0.05, lookahead=100.0, workspace=Workspace("sphere", (0, 0, 0), 1.0),
         dt=1.0, max_steps=500, target_radius=0.01, arrival_radius=0.01,
@@ -37,18 +45,22 @@ def random_actions(env, rng):
 
 
 def test_all_is_true_when_terminate_and_truncate_share_a_step():
-    env = NfairMultiAgentEnv({"scenario": arrive_at_step_one(), "max_cycles": 1})
+    env = NfairMultiAgentEnv({"scenario": arrive_at_step_six(), "max_cycles": ARRIVAL_STEP})
     check_multiagent_environments(env)
     rng = np.random.default_rng(0)
     env.reset(seed=0)
+    for _ in range(ARRIVAL_STEP - 1):  # nobody ends before the last step
+        _, _, term, trunc, infos = env.step(random_actions(env, rng))
+        assert not term["__all__"] and not trunc["__all__"] and len(env.live_agents) == 3
     _, _, term, trunc, infos = env.step(random_actions(env, rng))
     assert term == {"aircraft_0": True, "aircraft_1": False, "aircraft_2": False, "__all__": False}
     assert trunc == {"aircraft_0": False, "aircraft_1": True, "aircraft_2": True, "__all__": True}
     assert env.live_agents == [] and infos["aircraft_0"]["outcome"] == "arrived"
     # RLlib's own wrapper leaves the episode open here (the bug this adapter fixes).
-    rl = ParallelPettingZooEnv(nfair_env.parallel_env(scenario=arrive_at_step_one(), max_cycles=1))
+    rl = ParallelPettingZooEnv(nfair_env.parallel_env(scenario=arrive_at_step_six(), max_cycles=ARRIVAL_STEP))
     rl.reset(seed=0)
-    _, _, t2, tr2, _ = rl.step(random_actions(rl.par_env, rng))
+    for _ in range(ARRIVAL_STEP):  # bounded
+        _, _, t2, tr2, _ = rl.step(random_actions(rl.par_env, rng))
     assert not t2["__all__"] and not tr2["__all__"]
 
 
@@ -86,8 +98,8 @@ def ray_local():
 
 def test_ppo_one_iteration_two_env_runners(ray_local):
     """Episodes where aircraft 0 terminates on the step the others truncate, sampled by 2 workers."""
-    config = shared_policy_ppo_config({"scenario": arrive_at_step_one(), "max_cycles": 1}, num_env_runners=2,
-                                      train_batch_size=200, minibatch_size=100, num_epochs=1)
+    config = shared_policy_ppo_config({"scenario": arrive_at_step_six(), "max_cycles": ARRIVAL_STEP},
+                                      num_env_runners=2, train_batch_size=300, minibatch_size=100, num_epochs=1)
     algo = config.build_algo()
     try:
         result = algo.train()
@@ -96,8 +108,8 @@ def test_ppo_one_iteration_two_env_runners(ray_local):
     er = result["env_runners"]
     steps = er["num_agent_steps_sampled"]
     steps = sum(steps.values()) if isinstance(steps, dict) else steps
-    assert steps >= 200 * 3  # 3 agent steps per 1-step episode
-    assert er["num_episodes"] >= 200  # every episode is one env step long
+    assert steps >= 300 * 3  # 3 aircraft fly every step of an episode
+    assert er["num_episodes"] >= 300 // ARRIVAL_STEP  # every episode is ARRIVAL_STEP env steps long
     assert np.isfinite(er["episode_return_mean"])
 
 
@@ -124,14 +136,14 @@ def test_example_script_on_a_running_cluster(ray_local):
 
 
 def test_env_runner_samples_where_rllibs_own_wrapper_fails():
-    """RLlib's MultiAgentEnvRunner (in the driver) on 1-step episodes (terminate + truncate together)."""
+    """RLlib's MultiAgentEnvRunner (in the driver) on 6-step episodes (terminate + truncate together)."""
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
-    env_config = {"scenario": arrive_at_step_one(), "max_cycles": 1}
+    env_config = {"scenario": arrive_at_step_six(), "max_cycles": ARRIVAL_STEP}
     base = shared_policy_ppo_config(env_config)
     runner = MultiAgentEnvRunner(config=base)
-    episodes = runner.sample(num_timesteps=50, random_actions=True)
-    assert len(episodes) >= 50 and sum(e.agent_steps() for e in episodes) >= 150
+    episodes = runner.sample(num_timesteps=60, random_actions=True)
+    assert len(episodes) >= 60 // ARRIVAL_STEP and sum(e.agent_steps() for e in episodes) >= 180
     runner.stop()
     theirs = base.copy(copy_frozen=False).environment(
         lambda c: ParallelPettingZooEnv(nfair_env.parallel_env(**c)), env_config=env_config)
