@@ -37,6 +37,30 @@ def _as_array(name: str, value: Any, n: int, dims: int | None = None) -> np.ndar
     return out
 
 
+#: Above this many aircraft the start-collision check uses a k-d tree instead of all pairs.
+_DENSE_PAIRS_MAX_N = 256
+
+
+def _close_start_pairs(pos: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Candidate start pairs i < j (row-major order) with their distance and r_i + r_j.
+
+    All pairs for small N; for large N only the pairs within max(2 r) (k-d tree), so a
+    10,000-aircraft scenario validates in O(N log N) memory and time. Either way every pair
+    with distance <= r_i + r_j is among the candidates, and in the same order.
+    """
+    n = pos.shape[0]
+    if n <= _DENSE_PAIRS_MAX_N:
+        ii, jj = np.triu_indices(n, 1)
+    else:
+        from scipy.spatial import cKDTree
+
+        pairs = cKDTree(pos).query_pairs(r=2.0 * float(radius.max()), output_type="ndarray")
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if pairs.size else pairs.reshape(0, 2)
+        ii, jj = pairs[:, 0], pairs[:, 1]
+    dist = np.linalg.norm(pos[ii] - pos[jj], axis=-1)
+    return ii, jj, dist, radius[ii] + radius[jj]
+
+
 @dataclass(frozen=True)
 class Workspace:
     """Region the aircraft must stay in (leaving it terminates the aircraft).
@@ -183,6 +207,11 @@ class Scenario:
         arrival_heading_tol: ... and its heading is within this of goal_heading (rad).
         sensing_radius: default radius for neighbour observations and the NF's d_s.
         units: "normalised" (the paper's frame) or "si" (m, s, rad).
+        description: free text.
+        aircraft_type: None (every aircraft is the frame's generic aircraft), or an N-tuple of
+            ICAO type designators (upper case) or None per aircraft. A record of what the
+            limits were derived from (:mod:`nfair_env.aircraft`, done by the builder); the
+            limits themselves are in ``limits``.
     """
 
     name: str
@@ -203,6 +232,7 @@ class Scenario:
     sensing_radius: float
     units: str = "normalised"
     description: str = ""
+    aircraft_type: tuple[str | None, ...] | None = None
 
     def __post_init__(self) -> None:
         start = np.asarray(self.start_pos, dtype=float)
@@ -222,6 +252,11 @@ class Scenario:
             raise ValueError("workspace must be a Workspace")
         if self.units not in UNIT_SYSTEMS:
             raise ValueError(f"units must be one of {UNIT_SYSTEMS}, got {self.units!r}")
+        from ..aircraft import normalise_types
+
+        set_("aircraft_type", normalise_types(self.aircraft_type, n))
+        if self.aircraft_type is not None and self.units != "si":
+            raise ValueError("aircraft_type needs units 'si' (types are defined in ATC units)")
         for name in ("lookahead", "dt", "target_radius", "arrival_radius", "sensing_radius"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -240,15 +275,13 @@ class Scenario:
         if not np.all(inside):
             raise ValueError(f"goal_pos of aircraft {np.flatnonzero(~inside).tolist()} is outside the workspace")
         if n > 1:
-            d = np.linalg.norm(self.start_pos[:, None, :] - self.start_pos[None, :, :], axis=-1)
-            contact = self.limits.radius[:, None] + self.limits.radius[None, :]
-            iu = np.triu_indices(n, 1)
-            bad = d[iu] <= contact[iu]
+            ii, jj, dist, contact = _close_start_pairs(self.start_pos, self.limits.radius)
+            bad = dist <= contact
             if np.any(bad):
                 k = int(np.flatnonzero(bad)[0])
                 raise ValueError(
-                    f"start_pos: aircraft {iu[0][k]} and {iu[1][k]} start in collision "
-                    f"(distance {d[iu][k]:.6g} <= r_i + r_j = {contact[iu][k]:.6g})"
+                    f"start_pos: aircraft {ii[k]} and {jj[k]} start in collision "
+                    f"(distance {dist[k]:.6g} <= r_i + r_j = {contact[k]:.6g})"
                 )
 
     @property

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 
+from ..aircraft import normalise_types, type_limits
 from .base import AircraftLimits, Scenario, Workspace
 from .defaults import frame_defaults
 
@@ -25,6 +26,7 @@ def build_scenario(
     start_heading: np.ndarray | None = None,
     goal_heading: np.ndarray | None = None,
     limits: dict[str, Any] | None = None,
+    aircraft_type: Any = None,
     **overrides: Any,
 ) -> Scenario:
     """Build a scenario with the frame's defaults, overridden by ``limits`` and ``overrides``.
@@ -35,6 +37,10 @@ def build_scenario(
         start_pos, goal_pos: (N, 3). units: "normalised" or "si".
         workspace: the region. max_steps: integration steps before truncation.
         limits: per-field overrides of the fleet limits (scalars or (N,)).
+        aircraft_type: None, one ICAO type for all, or N types / None (units "si" only).
+            Typed aircraft get limits derived from OpenAP's WRAP model for their altitude
+            band (:func:`nfair_env.aircraft.type_limits`); precedence: frame defaults <
+            type-derived < ``limits``. Needs the ``aircraft`` extra (else ValueError).
         overrides: any other Scenario field (sep_h, dt, arrival_radius, ...).
     """
     unknown = set(overrides) - _SCENARIO_KEYS
@@ -45,7 +51,21 @@ def build_scenario(
     goal_pos = np.asarray(goal_pos, dtype=float)
     n = start_pos.shape[0]
     bearing = np.arctan2(goal_pos[:, 1] - start_pos[:, 1], goal_pos[:, 0] - start_pos[:, 0])
-    lim = {**d.pop("limits"), **(limits or {})}
+    types = normalise_types(aircraft_type, n)
+    lim = d.pop("limits")
+    if types is not None:
+        if units != "si":
+            raise ValueError("aircraft_type needs units 'si' (types are defined in ATC units)")
+        typed = np.array([t is not None for t in types])
+        idx = np.flatnonzero(typed)
+        z_lo = np.minimum(start_pos[idx, 2], goal_pos[idx, 2])
+        z_hi = np.maximum(start_pos[idx, 2], goal_pos[idx, 2])
+        derived = type_limits([types[i] for i in idx], z_lo, z_hi)
+        for key, vals in derived.items():
+            full = np.broadcast_to(np.asarray(lim[key], dtype=np.float64), (n,)).copy()
+            full[idx] = vals
+            lim[key] = full
+    lim = {**lim, **(limits or {})}
     d.update(overrides)
     return Scenario(
         name=name,
@@ -56,5 +76,6 @@ def build_scenario(
         limits=AircraftLimits.broadcast(n, **lim),
         workspace=workspace,
         max_steps=int(max_steps),
+        aircraft_type=types,
         **d,
     )

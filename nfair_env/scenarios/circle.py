@@ -6,19 +6,25 @@ from typing import Any
 
 import numpy as np
 
+from ..aircraft import Fleet
 from .base import Scenario, Workspace
 from .builder import build_scenario
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM
 
 
 def circle(
-    rng: np.random.Generator | None = None, n_aircraft: int = 8, units: str = "normalised", **overrides: Any
+    rng: np.random.Generator | None = None,
+    n_aircraft: int = 8,
+    units: str = "normalised",
+    fleet: Any = None,
+    **overrides: Any,
 ) -> Scenario:
     """N aircraft equally spaced on a circle, each flying to the antipodal point.
 
     Start altitudes vary as ``z0 + dz * sin(3 theta)``; each goal keeps its aircraft's start
     altitude, so antipodal partners meet at different altitudes. Deterministic (``rng``
-    unused).
+    unused) unless ``fleet`` (ATC units only; see :class:`nfair_env.aircraft.Fleet`) has
+    several types: each aircraft's type is then drawn i.i.d. from ``rng``.
     """
     if not isinstance(n_aircraft, (int, np.integer)) or n_aircraft < 2:
         raise ValueError(f"n_aircraft must be an integer >= 2, got {n_aircraft!r}")
@@ -34,4 +40,8 @@ def circle(
     start = np.stack([radius * np.cos(theta), radius * np.sin(theta), z], axis=-1)
     goal = np.stack([-start[:, 0], -start[:, 1], z], axis=-1)
     name = "circle" if units == "normalised" else "circle_atc"
+    if fleet is not None:
+        if units != "si":
+            raise ValueError("fleet needs units 'si' (circle_atc); aircraft types are defined in ATC units")
+        overrides["aircraft_type"] = Fleet.parse(fleet).draw(n_aircraft, rng)
     return build_scenario(name, start, goal, units, ws, overrides.pop("max_steps", steps), **overrides)

@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from ..sim.kernels import horizontal_distance, normalised_separation
+from ..aircraft import Fleet
 from .base import Scenario, Workspace
 from .builder import build_scenario
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, FT, NM, frame_defaults
@@ -37,6 +38,7 @@ def random_traffic(
     units: str = "normalised",
     density: float | None = None,
     min_start_sep: float = 2.0,
+    fleet: Any = None,
     **overrides: Any,
 ) -> Scenario:
     """Random traffic with conflicts ahead.
@@ -49,6 +51,12 @@ def random_traffic(
     10,000 NM^2, default 10), random tracks, routes of max(40 NM, 0.8 side), altitudes
     FL280-FL320, 30% with a +/-2000 ft level change.
 
+    ``fleet`` (ATC units only): a type string, ``{type: weight}`` mapping or (type, weight)
+    pairs (:class:`nfair_env.aircraft.Fleet`); each aircraft's type is drawn i.i.d. from
+    ``rng`` after the geometry, and its limits come from OpenAP (the ``aircraft`` extra).
+    Without ``fleet`` no extra random numbers are drawn (seeded scenarios are unchanged).
+    The conflict-ahead check flies every aircraft at the generic speed.
+
     Every start pair has normalised separation >= ``min_start_sep`` (so no LoS at t = 0),
     and the draw is repeated (at most MAX_TRIES times) until straight flight has a conflict.
 
@@ -59,6 +67,9 @@ def random_traffic(
         raise ValueError(f"n_aircraft must be an integer >= 2, got {n_aircraft!r}")
     if not min_start_sep >= 1.0:
         raise ValueError(f"min_start_sep must be >= 1 (no LoS at t = 0), got {min_start_sep!r}")
+    fleet = None if fleet is None else Fleet.parse(fleet)
+    if fleet is not None and units != "si":
+        raise ValueError("fleet needs units 'si' (random_atc); aircraft types are defined in ATC units")
     d = frame_defaults(units)
     sh, sv = float(overrides.get("sep_h", d["sep_h"])), float(overrides.get("sep_v", d["sep_v"]))
     speed = float(d["limits"]["u_desired"])
@@ -101,5 +112,7 @@ def random_traffic(
                 )
         if _has_conflict_ahead(start, goal, speed, sh, sv):
             name = "random" if units == "normalised" else "random_atc"
+            if fleet is not None:
+                overrides["aircraft_type"] = fleet.draw(n_aircraft, rng)
             return build_scenario(name, start, goal, units, ws, overrides.pop("max_steps", steps), **overrides)
     raise ValueError(f"no draw with a conflict ahead in {MAX_TRIES} tries; raise n_aircraft or density")
