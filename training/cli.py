@@ -7,6 +7,7 @@
     nfair scoreboard RESULTS.json ... --out DIR [--baseline nf]
     nfair select RUN_DIR --suite atc5-val
     nfair scenarios
+    nfair export-bluesky SCENARIO [--seed S] [--n-aircraft N] [--scenario-options JSON] --out FILE.scn
 """
 
 from __future__ import annotations
@@ -99,6 +100,18 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export_bluesky(args: argparse.Namespace) -> int:
+    from gymnasium.utils import seeding
+
+    from nfair_env.scenarios import make_scenario, to_bluesky
+
+    # the same draw as the env's first episode after reset(seed=S)
+    sc = make_scenario(args.scenario, seeding.np_random(args.seed)[0], **_scenario_options(args))
+    to_bluesky(sc, args.out, ref=(args.ref_lat, args.ref_lon), default_type=args.default_type)
+    print(f"wrote {args.out}: {sc.n_aircraft} aircraft of {sc.name} (seed {args.seed})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
     sub = p.add_subparsers(dest="command", required=True)
@@ -141,6 +154,17 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("run", help="a run directory of nfair train")
     se.add_argument("--suite", default="atc5-val")
     se.set_defaults(func=cmd_select)
+
+    b = sub.add_parser("export-bluesky", help="write a scenario's traffic as a BlueSky .scn file")
+    b.add_argument("scenario", help="registered scenario name (ATC units) or a scenario .json file")
+    b.add_argument("--seed", type=int, default=0, help="the env's reset seed (the same traffic as nfair evaluate's)")
+    b.add_argument("--n-aircraft", type=int, default=None, help="for circle/random families")
+    b.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"fleet": {"A320": 2, "E190": 1}}\'')
+    b.add_argument("--ref-lat", type=float, default=52.0, help="latitude of nfair's origin, deg (default 52.0)")
+    b.add_argument("--ref-lon", type=float, default=4.0, help="longitude of nfair's origin, deg (default 4.0)")
+    b.add_argument("--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)")
+    b.add_argument("--out", required=True, help="the .scn file to write")
+    b.set_defaults(func=cmd_export_bluesky)
 
     sc = sub.add_parser("scenarios", help="list registered scenarios")
     sc.set_defaults(func=cmd_scenarios)

@@ -4,6 +4,8 @@ Registered names (``list_scenarios()``): ``paper5``, ``head_on``, ``crossing``, 
 ``random`` in the paper's normalised frame, and ``head_on_atc``, ``crossing_atc``,
 ``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft). ``make_scenario`` also
 accepts a path to a JSON file (see :mod:`nfair_env.scenarios.io`) or a :class:`Scenario`.
+:func:`to_bluesky` / :func:`from_bluesky` convert to and from BlueSky ``.scn`` files
+(:mod:`nfair_env.scenarios.bluesky`).
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .base import AircraftLimits, Scenario, Workspace
+from .bluesky import from_bluesky, to_bluesky
 from .circle import circle
 from .encounters import crossing, head_on
 from .io import load_scenario, save_scenario, scenario_from_dict
@@ -79,6 +82,6 @@ register_scenario("circle_atc", _atc(circle))
 register_scenario("random_atc", _atc(random_traffic))
 
 __all__ = [
-    "AircraftLimits", "Scenario", "Workspace", "list_scenarios", "load_scenario", "make_scenario",
-    "register_scenario", "save_scenario", "scenario_from_dict",
+    "AircraftLimits", "Scenario", "Workspace", "from_bluesky", "list_scenarios", "load_scenario", "make_scenario",
+    "register_scenario", "save_scenario", "scenario_from_dict", "to_bluesky",
 ]
