@@ -216,3 +216,21 @@ def test_atmosphere_matches_openap():
     np.testing.assert_allclose(atmosphere.cas2tas(150.0, h), aero.cas2tas(150.0, h), rtol=1e-10)
     np.testing.assert_allclose(atmosphere.tas2cas(240.0, h), aero.tas2cas(240.0, h), rtol=1e-10)
     np.testing.assert_allclose(atmosphere.tas2cas(atmosphere.cas2tas(140.0, h), h), 140.0, rtol=1e-12)
+
+
+def test_env_flies_the_typed_limits():
+    """The env's batched scenario carries the type-derived limits of its episode's draw."""
+    pytest.importorskip("openap")
+    from gymnasium.utils import seeding
+
+    from nfair_env.env import NfairParallelEnv
+
+    fleet = {"A320": 2, "E190": 1, "A359": 1}
+    env = NfairParallelEnv("random_atc", scenario_options={"n_aircraft": 6, "fleet": fleet})
+    env.reset(seed=10007)
+    sc = env.scenario
+    want = make_scenario("random_atc", seeding.np_random(10007)[0], n_aircraft=6, fleet=fleet)
+    assert sc.aircraft_type == want.aircraft_type
+    np.testing.assert_array_equal(sc.limits.u_max, want.limits.u_max)
+    np.testing.assert_array_equal(env.sim.scenarios.limits.u_max[0], want.limits.u_max)
+    np.testing.assert_array_equal(env.sim.scenarios.limits.climb_limit[0], want.limits.climb_limit)

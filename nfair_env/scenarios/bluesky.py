@@ -21,12 +21,19 @@ projection about a reference point (lat0, lon0) on a sphere of radius 6,371,000 
 bearing theta = atan2(x, y) from the origin is the point at great-circle distance rho and
 initial bearing theta from the reference. Distances and bearings from the reference are
 exact; other distances are stretched by at most the factor rho/(R sin(rho/R)) across the
-line of sight, ~ 1 + rho^2 / (6 R^2): 1.5e-5 (0.3 m in 20 km... 28 m over 100 NM) at
-100 NM and 5.6e-5 at 200 NM (``benchmarks/bench_interchange.py`` measures it over
-workspaces). Headings are converted with the projection's local Jacobian (central
-differences over +/-10 m), so a heading is the same direction on the ground in both
-simulators; its round-trip error is < 1e-8 rad. Altitudes are z (m), speeds are
-ground speed = TAS (no wind) converted to CAS with the ISA (:mod:`nfair_env.atmosphere`).
+line of sight, ~ 1 + rho^2 / (6 R^2) at a distance rho from the reference. Measured by
+``benchmarks/bench_interchange.py`` over all pairs of 400 random points in a workspace
+cylinder (planar vs great-circle distance on the sphere): max relative error 5.0e-5 for a
+60 NM radius (circle_atc), 3.5e-4 for 160 NM (random_atc), 1.2e-3 for 300 NM; for pairs
+<= 10 NM apart at most 0.84 m, 5.5 m and 22 m. BlueSky's conflict detection measures
+distances on WGS'84 (``geo.qdrdist``), which differ from its own (and this) 6,371 km
+sphere by about 0.1% (e.g. -0.1% at 52N, +0.1% at the equator; ~9 m at 5 NM), more than
+the projection's error for workspaces up to ~150 NM. Headings are converted with the
+projection's local Jacobian (central differences over +/-10 m), so a heading is the same
+direction on the ground in both simulators (round-trip error ~1e-9 rad). Altitudes are z
+(m); speeds are nfair's desired speed (TAS = ground speed, no wind) as CAS with the ISA
+(:mod:`nfair_env.atmosphere`). Printed precision: 1e-9 deg (0.1 mm), 1e-4 ft, 1e-5 kt,
+so a round trip reproduces positions to < 1e-4 m and speeds to < 1e-5 m/s.
 
 :func:`from_bluesky` reads the subset of ``.scn`` that describes such traffic:
 
