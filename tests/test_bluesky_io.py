@@ -257,3 +257,19 @@ def test_large_file_reads(tmp_path):
     back = _roundtrip(sc, tmp_path)
     assert back.n_aircraft == 2000
     _assert_same_traffic(sc, back)
+
+
+@pytest.mark.parametrize("n", [40, 300])
+def test_start_collision_check_dense_and_tree_agree(n):
+    """Both paths of the start-collision check (all pairs; k-d tree above 256) name the first pair."""
+    from nfair_env.scenarios.base import Workspace
+    from nfair_env.scenarios.builder import build_scenario
+
+    k = np.arange(n)
+    start = np.stack([k * 6 * NM, np.zeros(n), np.full(n, 9144.0)], axis=-1)
+    start[n - 1] = start[7] + [0.0, 100.0, 0.0]  # 100 m from aircraft 7: the collision spheres (2 x 250 ft) overlap
+    start[n - 2] = start[3] + [0.0, 0.0, 120.0]  # and 120 m above aircraft 3: the first pair in row-major order
+    goal = start + [0.0, 30 * NM, 0.0]
+    ws = Workspace("cylinder", (0, 0, 0), n * 6 * NM + 50 * NM, 3048.0, 13716.0)
+    with pytest.raises(ValueError, match=rf"aircraft 3 and {n - 2} start in collision \(distance 120 <="):
+        build_scenario("c", start, goal, "si", ws, 100)

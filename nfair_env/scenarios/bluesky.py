@@ -194,9 +194,13 @@ def to_bluesky(
     Returns:
         The file's text.
 
+    The workspace's CIRCLE is centred on the projection of the workspace centre; since
+    :func:`from_bluesky` takes that centre as its reference point, a scenario whose
+    workspace is not centred on the origin reads back translated by the centre's offset
+    (pass ``ref`` to keep the origin). nfair's families all centre it on the origin.
+
     Raises:
-        ValueError: normalised units, a sphere workspace, or a workspace not centred on
-            the origin's vertical.
+        ValueError: normalised units, a sphere workspace or a bad ``acid_prefix``.
     """
     sc = scenario
     if sc.units != "si":
