@@ -37,9 +37,10 @@ takes them.
 
 ``openap`` is an optional dependency (``pip install nfair-env[aircraft]``); everything in
 this module except :func:`type_performance` / :func:`type_limits` works without it, and
-those raise a ``ValueError`` that names the extra when it is missing. OpenAP's synonym
-table maps types without their own WRAP model to a similar one (e.g. A359 -> B789, CRJ9 ->
-E190); :attr:`TypePerformance.wrap_model` records which model was used.
+those raise a ``ValueError`` (:class:`nfair_env.validation.InputError`) naming the extra
+when it is missing. OpenAP's synonym table maps types without their own WRAP model to a
+similar one (e.g. A359 -> B789, CRJ9 -> E190); :attr:`TypePerformance.wrap_model` records
+which model was used.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from .atmosphere import cas2tas, speed_of_sound, tas2cas
+from .validation import InputError
 
 EXTRA_HINT = "pip install nfair-env[aircraft]"
 #: Standard-rate turn, rad/s.
@@ -93,7 +95,8 @@ def _openap():
         import openap  # noqa: F401
         from openap import WRAP
     except ImportError as exc:
-        raise ValueError(f"aircraft types need the optional OpenAP package: {EXTRA_HINT} ({exc})") from exc
+        raise InputError("aircraft_type",
+                         f"aircraft types need the optional OpenAP package: {EXTRA_HINT} ({exc})") from exc
     return WRAP
 
 
@@ -106,12 +109,12 @@ def type_performance(actype: str) -> TypePerformance:
             the type (listing the ones it has).
     """
     if not isinstance(actype, str) or not actype.strip():
-        raise ValueError(f"aircraft_type must be a non-empty ICAO type string, got {actype!r}")
+        raise InputError("aircraft_type", f"aircraft_type must be a non-empty ICAO type string, got {actype!r}")
     wrap_cls = _openap()
     try:
         w = wrap_cls(actype.strip())
     except ValueError as exc:
-        raise ValueError(f"aircraft_type {actype!r}: OpenAP has no kinematic (WRAP) model for it; "
+        raise InputError("aircraft_type", f"aircraft_type {actype!r}: OpenAP has no kinematic (WRAP) model for it; "
                          f"available: {available_types()}") from exc
     km = lambda v: float(v) * KM  # noqa: E731
     return TypePerformance(
@@ -169,8 +172,8 @@ def type_limits(types: Sequence[str], z_low: np.ndarray, z_high: np.ndarray) -> 
         too_high = z_high[idx] > p.ceiling
         if np.any(too_high):
             k = int(idx[np.flatnonzero(too_high)[0]])
-            raise ValueError(f"aircraft_type {t}: altitude {z_high[k]:.0f} m is above the type's WRAP maximum "
-                             f"cruise altitude {p.ceiling:.0f} m")
+            raise InputError("aircraft_type", f"aircraft_type {t}: altitude {z_high[k]:.0f} m is above the type's "
+                                              f"WRAP maximum cruise altitude {p.ceiling:.0f} m")
         mach_regime = hi >= p.climb_crossover
         a = speed_of_sound(hi)
         a_x = speed_of_sound(p.climb_crossover)
@@ -201,9 +204,11 @@ def normalise_types(aircraft_type: Any, n: int) -> tuple[str | None, ...] | None
     try:
         seq = list(aircraft_type)
     except TypeError:
-        raise ValueError(f"aircraft_type must be None, a type string or a list of N = {n}, got {aircraft_type!r}") from None
+        raise InputError("aircraft_type", f"aircraft_type must be None, a type string or a list of N = {n}, "
+                                          f"got {aircraft_type!r}") from None
     if len(seq) != n:
-        raise ValueError(f"aircraft_type must have N = {n} entries (a type string or null each), got {len(seq)}")
+        raise InputError("aircraft_type", f"aircraft_type must have N = {n} entries (a type string or null each), "
+                                          f"got {len(seq)}")
     out: list[str | None] = []
     for i, t in enumerate(seq):
         if t is None:
@@ -211,7 +216,7 @@ def normalise_types(aircraft_type: Any, n: int) -> tuple[str | None, ...] | None
         elif isinstance(t, str) and t.strip():
             out.append(t.strip().upper())
         else:
-            raise ValueError(f"aircraft_type[{i}] must be an ICAO type string or null, got {t!r}")
+            raise InputError("aircraft_type", f"aircraft_type[{i}] must be an ICAO type string or null, got {t!r}")
     return None if all(t is None for t in out) else tuple(out)
 
 
@@ -239,27 +244,27 @@ class Fleet:
             try:
                 items = [tuple(p) for p in fleet]
             except TypeError:
-                raise ValueError(f"fleet must be a type string, a {{type: weight}} mapping or (type, weight) pairs, "
-                                 f"got {fleet!r}") from None
+                raise InputError("fleet", f"fleet must be a type string, a {{type: weight}} mapping or "
+                                          f"(type, weight) pairs, got {fleet!r}") from None
         if not items:
-            raise ValueError("fleet must name at least one aircraft type")
+            raise InputError("fleet", "fleet must name at least one aircraft type")
         types, weights = [], []
         for item in items:
             if len(item) != 2:
-                raise ValueError(f"fleet entries must be (type, weight) pairs, got {item!r}")
+                raise InputError("fleet", f"fleet entries must be (type, weight) pairs, got {item!r}")
             t, w = item
             if not (isinstance(t, str) and t.strip()):
-                raise ValueError(f"fleet: type must be a non-empty string, got {t!r}")
+                raise InputError("fleet", f"fleet: type must be a non-empty string, got {t!r}")
             try:
                 w = float(w)
             except (TypeError, ValueError):
-                raise ValueError(f"fleet: weight of {t!r} must be a number, got {w!r}") from None
+                raise InputError("fleet", f"fleet: weight of {t!r} must be a number, got {w!r}") from None
             if not (math.isfinite(w) and w > 0):
-                raise ValueError(f"fleet: weight of {t!r} must be finite and > 0, got {w!r}")
+                raise InputError("fleet", f"fleet: weight of {t!r} must be finite and > 0, got {w!r}")
             types.append(t.strip().upper())
             weights.append(w)
         if len(set(types)) != len(types):
-            raise ValueError(f"fleet: duplicate types in {types}")
+            raise InputError("fleet", f"fleet: duplicate types in {types}")
         total = sum(weights)
         return cls(tuple(types), tuple(w / total for w in weights))
 
@@ -271,7 +276,7 @@ class Fleet:
         if len(self.types) == 1:
             return (self.types[0],) * n
         if rng is None:
-            raise ValueError("a fleet with several types needs the scenario's rng to draw from")
+            raise InputError("fleet", "a fleet with several types needs the scenario's rng to draw from")
         idx = rng.choice(len(self.types), size=n, p=np.asarray(self.probs))
         return tuple(self.types[int(k)] for k in idx)
 

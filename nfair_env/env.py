@@ -17,6 +17,7 @@ from .metrics import EpisodeMetrics
 from .scenarios import Scenario
 from .sim.batch import OUTCOME_NAMES, Simulator
 from .sim.kernels import DENSE_MAX_N  # noqa: F401  (re-exported: the dense/sparse threshold)
+from .global_state import global_state_from, state_space
 from .state import TrafficState
 
 
@@ -34,8 +35,21 @@ class NfairParallelEnv(ParallelEnv):
     **Action space** (per agent): ``Box(-1, 1, (3,), float32)``, mapped onto the feasible
     controls by :func:`nfair_env.dynamics.actions_to_controls` (a0 -> u through u_d at 0,
     a1 -> flight-path angle, level at 0, a2 -> omega / omega_max). Finite values outside
-    the box are clipped to it. Wrong keys, unknown or finished agents, wrong shapes, NaN
-    or inf raise ``ValueError``.
+    the box are clipped to it. ``step`` needs an action for every flying agent; entries
+    for agents that have already finished are **ignored** (their values are not looked
+    at), as TorchRL, RLlib and AgileRL send actions for every possible agent. Unknown
+    agent names, a missing flying agent, wrong shapes, NaN or inf raise ``ValueError``.
+    ``EnvConfig(strict_actions=True)`` also rejects entries for finished agents (the
+    dict keys must be exactly ``env.agents``).
+
+    **Fixed agent count** (``EnvConfig(keep_finished_agents=True)``): finished aircraft
+    stay in ``env.agents`` until every aircraft has ended; each is frozen where it ended,
+    gets the observation of its last step, reward 0, its termination/truncation flag
+    stays True, and ``infos[agent]["active"]`` is False (True while it flies). This leaves
+    PettingZoo's contract (finished agents leave ``agents``), so it is off by default.
+
+    **Global state** (for centralised critics): :meth:`state` and :attr:`state_space`,
+    ``(N * 13,)`` float32, layout and normalisation in :mod:`nfair_env.global_state`.
 
     **Observation space** (per agent): ``Box(-obs_clip, obs_clip, (13 + 8K,), float32)``;
     layout in :mod:`nfair_env.observations` (own state relative to the goal in the heading
@@ -84,11 +98,16 @@ class NfairParallelEnv(ParallelEnv):
         self.possible_agents = [f"aircraft_{i}" for i in range(n)]
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         clip = float(self.config.obs_clip)
-        self._obs_space = spaces.Box(-clip, clip, (self.sim.obs_dim,), np.float32)
-        self._act_space = spaces.Box(-1.0, 1.0, (3,), np.float32)
-        self.observation_spaces = {a: self._obs_space for a in self.possible_agents}
-        self.action_spaces = {a: self._act_space for a in self.possible_agents}
+        # One space instance per agent, so seeding one agent's space does not seed another's.
+        self.observation_spaces = {
+            a: spaces.Box(-clip, clip, (self.sim.obs_dim,), np.float32) for a in self.possible_agents
+        }
+        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
+        self.state_space = state_space(n)
         self.agents: list[str] = []
+        self._ended_term = np.zeros(n, bool)
+        self._ended_trunc = np.zeros(n, bool)
+        self._frozen_obs = np.zeros((n, self.sim.obs_dim), np.float32)
         self._actions = np.zeros((1, n, 3))
         self._fig = None
 
@@ -144,11 +163,21 @@ class NfairParallelEnv(ParallelEnv):
     def _require_reset(self) -> None:
         self.sim.require_reset()
 
+    def state(self) -> np.ndarray:
+        """Global state ``(N * 13,)`` float32 for centralised critics (see :mod:`nfair_env.global_state`)."""
+        self._require_reset()
+        return global_state_from(self.sim.traffic, self.sim.scenarios)[0]
+
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs = self.sim.reset(seed=None if seed is None else [seed])[0]
         self.agents = list(self.possible_agents)
-        return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
+        # keep_finished_agents: how each slot ended (sticky flags) and its last observation.
+        self._ended_term[:] = False
+        self._ended_trunc[:] = False
+        self._frozen_obs[:] = obs
+        infos = {a: {"active": True} if self.config.keep_finished_agents else {} for a in self.agents}
+        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
 
     # ------------------------------------------------------------------ step
     def step(self, actions: dict[str, Any]):
@@ -157,9 +186,16 @@ class NfairParallelEnv(ParallelEnv):
             raise RuntimeError("the episode is over (env.agents is empty): call reset()")
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        live = self.agents
-        if len(actions) != len(live) or any(a not in actions for a in live):
-            raise ValueError(self._key_error(actions, live))
+        listed = self.agents
+        keep = self.config.keep_finished_agents
+        live = [self.possible_agents[i] for i in np.flatnonzero(self.sim.traffic.active[0])] if keep else listed
+        if self.config.strict_actions:
+            if len(actions) != len(listed) or any(a not in actions for a in listed):
+                raise ValueError(self._key_error(actions, listed))
+        elif len(actions) != len(live) or any(a not in actions for a in live):
+            # entries for finished agents are ignored; unknown names and missing flying agents are errors
+            if any(a not in self._index for a in actions) or any(a not in actions for a in live):
+                raise ValueError(self._key_error(actions, live, finished_ok=True))
         arr = self._actions
         arr.fill(0.0)
         idx = [self._index[a] for a in live]
@@ -178,6 +214,8 @@ class NfairParallelEnv(ParallelEnv):
         else:
             arr[0, idx] = stacked
         out = self.sim._step(arr)
+        if keep:
+            return self._fixed_count_dicts(listed, out)
         obs, rew = out.obs[0], out.rewards[0].tolist()
         term, trunc = out.terminated[0], out.truncated[0]
         observations = {a: obs[i] for a, i in zip(live, idx)}
@@ -210,14 +248,46 @@ class NfairParallelEnv(ParallelEnv):
                 infos[i]["episode_metrics"] = em
         return infos
 
-    def _key_error(self, actions: dict, live: list[str]) -> str:
-        """Message for an action dict whose keys are not exactly ``live``."""
+    def _fixed_count_dicts(self, listed, out):
+        """Per-agent dicts over every listed agent (``keep_finished_agents``); see the class docstring."""
+        obs, rew, term, trunc = out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0]
+        info_slots = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
+        was = ~(self._ended_term | self._ended_trunc)  # slots flying before this step
+        self._ended_term |= term
+        self._ended_trunc |= trunc
+        self._frozen_obs[was] = obs[was]
+        fobs = self._frozen_obs
+        active = self.sim.traffic.active[0]
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for a in listed:  # the per-agent dicts themselves (PettingZoo's API)
+            i = self._index[a]
+            observations[a] = fobs[i].copy()
+            rewards[a] = float(rew[i]) if was[i] else 0.0
+            terminations[a] = bool(self._ended_term[i])
+            truncations[a] = bool(self._ended_trunc[i])
+            infos[a] = {**info_slots.get(i, {}), "active": bool(active[i])}
+        self.agents = list(listed) if active.any() else []
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    def _key_error(self, actions: dict, live: list[str], finished_ok: bool = False) -> str:
+        """Message for an action dict whose keys do not match ``live``.
+
+        Args:
+            actions: the action dict given to ``step``.
+            live: the agents that must have an entry.
+            finished_ok: entries for finished agents are allowed (only unknown names and
+                missing live agents are reported).
+        """
         extra = sorted(set(actions) - set(live), key=str)
         parts = [f"missing {sorted(set(live) - set(actions))}"] if set(live) - set(actions) else []
         finished = [a for a in extra if a in self._index]
         unknown = [a for a in extra if a not in self._index]
-        parts += [f"finished agents {finished}"] if finished else []
+        parts += [f"finished agents {finished}"] if finished and not finished_ok else []
         parts += [f"unknown agents {unknown}"] if unknown else []
+        if finished_ok:
+            return "actions must have one entry per flying agent and no unknown names: " + "; ".join(parts)
         return "actions must have exactly one entry per live agent in env.agents: " + "; ".join(parts)
 
     def step_slots(self, actions: np.ndarray):
@@ -239,9 +309,20 @@ class NfairParallelEnv(ParallelEnv):
         if not self.sim.traffic.active[0].any():
             raise RuntimeError("the episode is over: call reset()")
         out = self.sim._step(a[None])
-        infos = self._slot_infos(out) if out.outcome.any() else {}
-        self.agents = [self.possible_agents[i] for i in np.flatnonzero(self.sim.traffic.active[0])]
+        infos = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
+        self._update_agents(out.terminated[0], out.truncated[0])
         return out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0], infos
+
+    def _update_agents(self, term: np.ndarray | None = None, trunc: np.ndarray | None = None) -> None:
+        """``self.agents`` from the flying slots (all slots while any flies, with keep_finished_agents)."""
+        active = self.sim.traffic.active[0]
+        if self.config.keep_finished_agents:
+            if term is not None:
+                self._ended_term |= term
+                self._ended_trunc |= trunc
+            self.agents = list(self.possible_agents) if np.count_nonzero(active) else []
+        else:
+            self.agents = [self.possible_agents[i] for i in np.flatnonzero(active)]
 
     # ------------------------------------------------------------------ training support
     def respawn(self, slots: np.ndarray, max_tries: int = 50) -> np.ndarray:
@@ -260,7 +341,9 @@ class NfairParallelEnv(ParallelEnv):
         mask = np.zeros((1, self.n_slots), bool)
         mask[0, slots] = True
         placed = self.sim.respawn(mask, max_tries)[0]
-        self.agents = [self.possible_agents[i] for i in np.flatnonzero(self.sim.traffic.active[0])]
+        self._ended_term[placed] = False
+        self._ended_trunc[placed] = False
+        self._update_agents()
         return placed[slots]
 
     def observe_slots(self) -> np.ndarray:

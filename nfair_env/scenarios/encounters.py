@@ -6,19 +6,18 @@ from typing import Any
 
 import numpy as np
 
+from ..validation import require_choice, require_real
 from .base import Scenario, Workspace
-from .builder import build_scenario
+from .builder import build_scenario, check_overrides
 from .defaults import ATC_CRUISE_Z, ATC_Z_MAX, ATC_Z_MIN, NM
 
 
 def _frame(units: str) -> tuple[float, float, Workspace, int]:
     """(half-distance, cruise z, workspace, max_steps) for the frame."""
-    if units == "normalised":
+    if require_choice("units", units, ("normalised", "si")) == "normalised":
         return 0.6, 0.0, Workspace("sphere", (0, 0, 0), 1.0), 6000
-    if units == "si":
-        half = 40 * NM
-        return half, ATC_CRUISE_Z, Workspace("cylinder", (0, 0, 0), 60 * NM, ATC_Z_MIN, ATC_Z_MAX), 1500
-    raise ValueError(f"units must be 'normalised' or 'si', got {units!r}")
+    half = 40 * NM
+    return half, ATC_CRUISE_Z, Workspace("cylinder", (0, 0, 0), 60 * NM, ATC_Z_MIN, ATC_Z_MAX), 1500
 
 
 #: Relative offset that breaks the exact mirror symmetry of the encounters. A perfectly
@@ -33,6 +32,7 @@ def head_on(rng: np.random.Generator | None = None, units: str = "normalised", *
     Aircraft 1's start and goal are offset laterally by SYMMETRY_BREAK of the half-distance
     (0.006 in the normalised frame, 0.4 NM in ATC units): still a head-on conflict.
     """
+    check_overrides("head_on", overrides)
     half, z, ws, steps = _frame(units)
     off = SYMMETRY_BREAK * half
     start = np.array([[-half, 0.0, z], [half, off, z]])
@@ -50,9 +50,9 @@ def crossing(
     crossing point slightly later (still a conflict: the gap at the crossing is far below
     the separation minimum).
     """
+    check_overrides("crossing", overrides)
     half, z, ws, steps = _frame(units)
-    if not 0 < angle_deg < 180:
-        raise ValueError(f"angle_deg must be in (0, 180), got {angle_deg!r}")
+    angle_deg = require_real("angle_deg", angle_deg, min_value=0.0, max_value=180.0, min_open=True, max_open=True)
     a = np.deg2rad(angle_deg)
     d1 = np.array([1.0, 0.0])
     d2 = np.array([np.cos(a), np.sin(a)])
