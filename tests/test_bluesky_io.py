@@ -260,8 +260,8 @@ def test_large_file_reads(tmp_path):
 
 
 @pytest.mark.parametrize("n", [40, 300])
-def test_start_collision_check_dense_and_tree_agree(n):
-    """Both paths of the start-collision check (all pairs; k-d tree above 256) name the first pair."""
+def test_start_collision_named_for_small_and_large_n(n):
+    """The start-collision check (a k-d tree, no N x N work) names the colliding pair at any N."""
     from nfair_env.scenarios.base import Workspace
     from nfair_env.scenarios.builder import build_scenario
 
