@@ -19,7 +19,7 @@ T0 = "00:00:00.00>"
 
 def _roundtrip(sc, tmp_path, **kw):
     p = tmp_path / "x.scn"
-    to_bluesky(sc, p, **{k: v for k, v in kw.items() if k in ("ref", "default_type")})
+    to_bluesky(sc, p, **{k: v for k, v in kw.items() if k in ("ref", "default_type", "area")})
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # an exported file has no ignored commands
         return from_bluesky(p, **{k: v for k, v in kw.items() if k in ("use_types",)})
@@ -87,9 +87,10 @@ def test_roundtrip_random_atc(tmp_path, seed):
 
 
 @pytest.mark.parametrize("ref", [(52.0, 4.0), (-45.0, 170.0), (0.0, -179.9)])
-def test_roundtrip_circle_any_reference(tmp_path, ref):
+@pytest.mark.parametrize("area", [False, True])
+def test_roundtrip_circle_any_reference(tmp_path, ref, area):
     sc = make_scenario("circle_atc", None, n_aircraft=12)
-    _assert_same_traffic(sc, _roundtrip(sc, tmp_path, ref=ref))
+    _assert_same_traffic(sc, _roundtrip(sc, tmp_path, ref=ref, area=area))
 
 
 def test_roundtrip_per_aircraft_zones(tmp_path):
@@ -137,6 +138,8 @@ def test_export_units_and_syntax():
     # kt CAS: converting back at that altitude gives u_desired (m/s TAS)
     assert float(cas2tas(float(spd) * BS_KT, sc.start_pos[0, 2])) == pytest.approx(sc.limits.u_desired[0], abs=1e-4)
     assert f"ZONER {sc.sep_h[0] / NM:.6f}" in text and f"ZONEDH {sc.sep_v[0] / FT:.4f}" in text
+    assert "CIRCLE NFAIRWS," in text and "AREA" not in text  # AREA only on request (BlueSky 1.1.1 bug)
+    assert f"{T0}AREA NFAIRWS" in to_bluesky(sc, area=True)
     with pytest.raises(ValueError, match="units 'si'"):
         to_bluesky(make_scenario("paper5", np.random.default_rng(0)))
 

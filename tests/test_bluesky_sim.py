@@ -4,7 +4,7 @@ Skipped unless ``bluesky`` (the ``bluesky-simulator`` package) is importable. Bl
 pins an older numpy on some versions, so it usually lives in its own venv::
 
     python3 -m venv /tmp/venv-bluesky
-    /tmp/venv-bluesky/bin/pip install bluesky-simulator gymnasium pettingzoo matplotlib tqdm pytest
+    /tmp/venv-bluesky/bin/pip install bluesky-simulator "numpy<2.4" gymnasium pettingzoo matplotlib tqdm pytest
     PYTHONPATH=$PWD /tmp/venv-bluesky/bin/python -m pytest -q tests/test_bluesky_sim.py
 
 (first run: BlueSky builds its navigation-database cache, ~10 s).
@@ -36,13 +36,13 @@ def _load(sim, path):
     return sim.traf
 
 
-@pytest.mark.parametrize("fleet", [None, {"A320": 1, "B738": 1, "A359": 1, "E190": 1, "CRJ9": 1}])
-def test_bluesky_initial_state_matches_nfair(sim, tmp_path, fleet):
+@pytest.mark.parametrize("fleet, area", [(None, False), ({"A320": 1, "B738": 1, "A359": 1, "E190": 1, "CRJ9": 1}, True)])
+def test_bluesky_initial_state_matches_nfair(sim, tmp_path, fleet, area):
     kw = {"fleet": fleet} if fleet else {}
     sc = make_scenario("random_atc", np.random.default_rng(10000), n_aircraft=10, density=15.0, **kw)
     ref = (47.5, 11.0)
     path = tmp_path / "atc10.scn"
-    to_bluesky(sc, path, ref=ref)
+    to_bluesky(sc, path, ref=ref, area=area)
     traf = _load(sim, path)
     n = sc.n_aircraft
     assert traf.ntraf == n
@@ -69,9 +69,34 @@ def test_bluesky_initial_state_matches_nfair(sim, tmp_path, fleet):
     shape = areafilter.basic_shapes["NFAIRWS"]
     assert (shape.clat, shape.clon) == pytest.approx(ref) and shape.r == pytest.approx(sc.workspace.radius / 1852.0)
     assert (shape.bottom, shape.top) == pytest.approx((sc.workspace.z_min, sc.workspace.z_max))
-    # and nfair reads BlueSky's own file back to the same traffic
+    assert ("NFAIRWS" in areafilter.basic_shapes) and (sim.traf.ntraf == n)
+    # and nfair reads the file back to the same traffic
     back = from_bluesky(path, use_types=fleet is not None)
     np.testing.assert_allclose(back.start_pos, sc.start_pos, atol=1e-3)
+
+
+def test_bluesky_flies_nfair_straight_lines(sim, tmp_path):
+    """60 s of BlueSky flight (LNAV to the goal, no resolution) stays on nfair's straight line.
+
+    nfair's plane is BlueSky's sphere seen from the reference, and BlueSky integrates on
+    that sphere, so a level aircraft at u_d is where nfair's straight flight puts it.
+    (Without AREA: BlueSky 1.1.1's AREA on a CIRCLE raises at the first step.)
+    """
+    sc = make_scenario("random_atc", np.random.default_rng(10000), n_aircraft=5)
+    path = tmp_path / "fly.scn"
+    to_bluesky(sc, path)
+    traf = _load(sim, path)
+    for _ in range(2000):  # bounded: 60 s at BlueSky's default 0.05 s step is 1200 steps
+        if sim.sim.simt >= 60.0:
+            break
+        sim.sim.step()
+    t = sim.sim.simt
+    assert t == pytest.approx(60.0)
+    x, y = Projection(52.0, 4.0).to_xy(np.asarray(traf.lat), np.asarray(traf.lon))
+    xs = sc.start_pos[:, 0] + sc.limits.u_desired * t * np.cos(sc.start_heading)
+    ys = sc.start_pos[:, 1] + sc.limits.u_desired * t * np.sin(sc.start_heading)
+    assert np.hypot(x - xs, y - ys).max() < 2.0  # metres, after 13.8 km of flight
+    np.testing.assert_allclose(traf.tas, sc.limits.u_desired, atol=1e-3)
 
 
 def test_distances_agree_with_bluesky_geodesy(sim):

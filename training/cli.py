@@ -119,7 +119,7 @@ def cmd_export_bluesky(args: argparse.Namespace) -> int:
 
     # the same draw as the env's first episode after reset(seed=S)
     sc = make_scenario(args.scenario, seeding.np_random(args.seed)[0], **_scenario_options(args))
-    to_bluesky(sc, args.out, ref=(args.ref_lat, args.ref_lon), default_type=args.default_type)
+    to_bluesky(sc, args.out, ref=(args.ref_lat, args.ref_lon), default_type=args.default_type, area=args.area)
     print(f"wrote {args.out}: {sc.n_aircraft} aircraft of {sc.name} (seed {args.seed})")
     return 0
 
@@ -184,6 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--ref-lat", type=float, default=52.0, help="latitude of nfair's origin, deg (default 52.0)")
     b.add_argument("--ref-lon", type=float, default=4.0, help="longitude of nfair's origin, deg (default 4.0)")
     b.add_argument("--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)")
+    b.add_argument("--area", action="store_true",
+                   help="also write AREA NFAIRWS (BlueSky deletes leavers; crashes BlueSky 1.1.1 at its first step)")
     b.add_argument("--out", required=True, help="the .scn file to write")
     b.set_defaults(func=cmd_export_bluesky)
 

@@ -5,7 +5,7 @@ line, each prefixed by its simulation time ``HH:MM:SS.hh>``. :func:`to_bluesky` 
 nfair ATC-unit scenario as::
 
     00:00:00.00>CIRCLE NFAIRWS,lat,lon,radius_nm,top_ft,bottom_ft   the workspace cylinder
-    00:00:00.00>AREA NFAIRWS                                          (BlueSky deletes leavers)
+    00:00:00.00>AREA NFAIRWS          (only with area=True: BlueSky then deletes leavers)
     00:00:00.00>ZONER r_nm / ZONEDH dh_ft / DTLOOK t_s                 protected zone, lookahead
     00:00:00.00>CRE acid,type,lat,lon,hdg_deg,alt_ft,cas_kt           one per aircraft
     00:00:00.00>ADDWPT acid,lat,lon,alt_ft                            its goal, with altitude
@@ -46,9 +46,17 @@ so a round trip reproduces positions to < 1e-4 m and speeds to < 1e-5 m/s.
   waypoints/airports need BlueSky's navigation database and are rejected.
 * ``ZONER r [acid ...]``, ``ZONEDH dh [acid ...]`` -> sep_h, sep_v (global defaults then
   per-aircraft values); ``DTLOOK t`` -> lookahead (one value: nfair's lookahead is global).
-* ``CIRCLE name,lat,lon,r[,top,bottom]`` named by ``AREA name`` -> the workspace cylinder,
-  and its centre is the projection's reference point (else ``ref``, else the mean of the
-  start positions; the workspace then encloses starts and goals with a 10 NM margin).
+* ``CIRCLE name,lat,lon,r[,top,bottom]`` named by ``AREA name``, else the ``CIRCLE`` named
+  ``NFAIRWS`` (the exporter's) -> the workspace cylinder, and its centre is the
+  projection's reference point (unless ``ref`` is given). Without either: ``ref``, else the
+  mean of the start positions, and a workspace enclosing starts and goals with a 10 NM
+  margin.
+
+``AREA`` is not written by default: in BlueSky 1.1.1 an AREA that names a CIRCLE raises at
+the first simulation step (``shapes.Circle.checkInside`` passes the aircraft arrays to the
+compiled scalar ``geo.kwikdist``: "SystemError: <built-in function kwikdist> returned a
+result with an exception set"; seen with numpy 2.3.5 and 2.4.6). ``area=True`` writes it
+for BlueSky versions without that bug.
 * ``LNAV``/``VNAV`` (autopilot modes, implied by nfair's goal seeking) are accepted silently.
 
 Every other command (display, simulation control, resolution settings, ...) is ignored
@@ -180,6 +188,7 @@ def to_bluesky(
     ref: tuple[float, float] = DEFAULT_REF,
     default_type: str = "A320",
     acid_prefix: str = "AC",
+    area: bool = False,
 ) -> str:
     """Write ``scenario`` (ATC units, a cylinder workspace) as a BlueSky ``.scn`` text.
 
@@ -190,6 +199,9 @@ def to_bluesky(
         default_type: BlueSky type for aircraft without ``aircraft_type`` (nfair's generic
             jet is A320-like).
         acid_prefix: callsigns are ``prefix + index`` (zero-padded, index = aircraft order).
+        area: also write ``AREA NFAIRWS`` (BlueSky deletes aircraft leaving the workspace, as
+            nfair terminates them); off by default because of BlueSky 1.1.1's AREA-CIRCLE
+            bug (module docstring).
 
     Returns:
         The file's text.
@@ -230,8 +242,9 @@ def to_bluesky(
         "# speeds: CAS [kt] of nfair's desired speed (TAS, ISA, no wind); altitudes [ft]",
         f"{t0}CIRCLE {WORKSPACE_SHAPE},{float(clat):.8f},{float(clon):.8f},{ws.radius / NM:.6f},"
         f"{ws.z_max / FT:.3f},{ws.z_min / FT:.3f}",
-        f"{t0}AREA {WORKSPACE_SHAPE}",
     ]
+    if area:
+        out.append(f"{t0}AREA {WORKSPACE_SHAPE}")
     sep_h_nm, sep_v_ft = sc.sep_h / NM, sc.sep_v / FT
     out.append(f"{t0}ZONER {sep_h_nm[0]:.6f}")
     out.append(f"{t0}ZONEDH {sep_v_ft[0]:.4f}")
@@ -484,6 +497,8 @@ def from_bluesky(
         warnings.warn(f"{p}: ignored commands that do not describe nfair traffic: {shown}", UserWarning, stacklevel=2)
     n = len(cre_line)
     lat_a, lon_a, alt_m = np.array(lat), np.array(lon), np.array(alt) * FT
+    if area is None and WORKSPACE_SHAPE in shapes:
+        area = WORKSPACE_SHAPE  # the exporter's workspace circle (written without AREA by default)
     if ref is None:
         ref = shapes[area][:2] if area is not None else (float(lat_a.mean()), float(np.mean(lon_a)))
     proj = Projection(float(ref[0]), float(ref[1]))
