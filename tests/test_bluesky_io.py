@@ -276,3 +276,27 @@ def test_start_collision_named_for_small_and_large_n(n):
     ws = Workspace("cylinder", (0, 0, 0), n * 6 * NM + 50 * NM, 3048.0, 13716.0)
     with pytest.raises(ValueError, match=rf"aircraft 3 and {n - 2} start in collision \(distance 120 <="):
         build_scenario("c", start, goal, "si", ws, 100)
+
+
+def test_reader_heading_only_traffic_with_route_length(tmp_path):
+    """A BlueSky-style test file: heading-only traffic converging on a point, display and
+    resolution commands, an AREA box (all ignored with one warning)."""
+    lines = [f"{T0}AREA 4.0 4.0 -4.0 -4.0 0.0", f"{T0}PAN 0 0", f"{T0}ASAS ON", f"{T0}RESO MVP"]
+    n = 6
+    for k in range(n):
+        brg = 360.0 * k / n  # start 40 NM from (0, 0) on bearing brg, heading back to the centre
+        x, y = 40 * NM * math.sin(math.radians(brg)), 40 * NM * math.cos(math.radians(brg))
+        lat, lon = Projection(0.0, 0.0).to_latlon(x, y)
+        # radial lines of the projection are great circles: the heading towards the centre
+        hdg = Projection(0.0, 0.0).heading_to_true(np.array([x]), np.array([y]), np.array([math.atan2(-y, -x)]))[0]
+        lines.append(f"{T0}CRE T{k},B744,{float(lat):.9f},{float(lon):.9f},{hdg:.7f},FL200,300")
+    p = _write(tmp_path, "\n".join(lines) + "\n")
+    with pytest.warns(UserWarning), pytest.raises(ValueError, match=r":5: CRE: aircraft 'T0' has no destination"):
+        from_bluesky(p)
+    with pytest.warns(UserWarning, match=r"AREA box \(line 1.*PAN \(line 2\).*ASAS \(line 3\).*RESO \(line 4\)"):
+        sc = from_bluesky(p, route_length=80 * NM, ref=(0.0, 0.0))
+    # each goal is the antipodal start: 80 NM ahead on a great circle through the centre
+    np.testing.assert_allclose(sc.goal_pos[:, :2], -sc.start_pos[:, :2], atol=1e-3)
+    np.testing.assert_allclose(sc.goal_pos[:, 2], sc.start_pos[:, 2])
+    with pytest.raises(ValueError, match="route_length"):
+        from_bluesky(p, route_length=-1.0)

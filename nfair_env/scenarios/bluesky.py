@@ -43,7 +43,8 @@ so a round trip reproduces positions to < 1e-4 m and speeds to < 1e-5 m/s.
 * ``ADDWPT acid,lat,lon[,alt[,spd]]`` and ``DEST acid,lat,lon``: the goal is the DEST
   point if given, else the last waypoint; its altitude is the last altitude given along
   the route (or the start's). Goal heading: the bearing of the route's last leg. Named
-  waypoints/airports need BlueSky's navigation database and are rejected.
+  waypoints/airports need BlueSky's navigation database and are rejected. An aircraft
+  without either is an error unless ``route_length`` puts its goal ahead on its heading.
 * ``ZONER r [acid ...]``, ``ZONEDH dh [acid ...]`` -> sep_h, sep_v (global defaults then
   per-aircraft values); ``DTLOOK t`` -> lookahead (one value: nfair's lookahead is global).
 * ``CIRCLE name,lat,lon,r[,top,bottom]`` named by ``AREA name``, else the ``CIRCLE`` named
@@ -343,6 +344,7 @@ def from_bluesky(
     *,
     ref: tuple[float, float] | None = None,
     use_types: bool = False,
+    route_length: float | None = None,
     name: str | None = None,
     **overrides: Any,
 ) -> Scenario:
@@ -357,6 +359,10 @@ def from_bluesky(
         use_types: derive each aircraft's limits from its CRE type (OpenAP, the
             ``aircraft`` extra); default False: every aircraft gets the generic jet's
             limits. Either way u_desired is the CRE speed (TAS at the start altitude).
+        route_length: for aircraft without ADDWPT/DEST (BlueSky test scenarios often fly
+            headings only): the goal is the point this far (m, > 0) ahead along the initial
+            heading's great circle, at the start altitude. None (default): such an
+            aircraft is an error.
         name: scenario name (default: the file's stem).
         overrides: other Scenario fields (dt, max_steps, arrival_radius, ...).
 
@@ -366,6 +372,9 @@ def from_bluesky(
     """
     p = Path(path)
     err = _Err(str(p))
+    if route_length is not None and not (isinstance(route_length, (int, float)) and math.isfinite(route_length)
+                                         and route_length > 0):
+        raise ValueError(f"route_length must be a finite number of metres > 0, got {route_length!r}")
     try:
         lines = p.read_text().splitlines()
     except UnicodeDecodeError as exc:
@@ -519,7 +528,11 @@ def from_bluesky(
         if k in dest:
             pts.append(dest[k][:2])
         if not pts:
-            raise err(cre_line[k], "CRE", f"aircraft {list(index)[k]!r} has no destination (ADDWPT or DEST)")
+            if route_length is None:
+                raise err(cre_line[k], "CRE", f"aircraft {list(index)[k]!r} has no destination (ADDWPT or DEST); "
+                          "from_bluesky(..., route_length=METRES) puts one ahead on its heading")
+            pts = [tuple(float(v) for v in _destination(math.radians(lat[k]), math.radians(lon[k]),
+                                                         math.radians(hdg[k]), route_length / proj.radius))]
         glat[k], glon[k] = pts[-1]
         if len(pts) > 1:
             plat[k], plon[k] = pts[-2]
@@ -559,7 +572,8 @@ def from_bluesky(
                             aircraft_type=tuple(types) if use_types else None, **opts)
     except ValueError as exc:
         bad = _first_bad_speed(u_d, types, start, goal, use_types)
-        where = f" (first aircraft out of its speed range: CRE on line {cre_line[bad]})" if bad is not None else ""
+        where = (f" (first aircraft out of its speed range: CRE on line {cre_line[bad]}; widen it with "
+                 "from_bluesky(..., limits={'u_min': ..., 'u_max': ...}) or use_types=True)") if bad is not None else ""
         raise ValueError(f"{p}: {exc}{where}") from exc
     return sc
 
