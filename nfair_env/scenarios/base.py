@@ -243,6 +243,11 @@ class Scenario:
         arrival_heading_tol: ... and its heading is within this of goal_heading (rad).
         sensing_radius: default radius for neighbour observations and the NF's d_s.
         units: "normalised" (the paper's frame) or "si" (m, s, rad).
+        description: free text.
+        aircraft_type: None (every aircraft is the frame's generic aircraft), or an N-tuple of
+            ICAO type designators (upper case) or None per aircraft. A record of what the
+            limits were derived from (:mod:`nfair_env.aircraft`, done by the builder); the
+            limits themselves are in ``limits``.
     """
 
     name: str
@@ -263,6 +268,7 @@ class Scenario:
     sensing_radius: float
     units: str = "normalised"
     description: str = ""
+    aircraft_type: tuple[str | None, ...] | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -290,6 +296,11 @@ class Scenario:
             raise InputError("limits", f"limits must be AircraftLimits for N = {n} aircraft")
         if not isinstance(self.workspace, Workspace):
             raise InputError("workspace", f"workspace must be a Workspace, got {describe(self.workspace)}")
+        from ..aircraft import normalise_types
+
+        set_("aircraft_type", normalise_types(self.aircraft_type, n))
+        if self.aircraft_type is not None and self.units != "si":
+            raise InputError("aircraft_type", "aircraft_type needs units 'si' (types are defined in ATC units)")
         for name in ("lookahead", "dt", "target_radius", "arrival_radius", "sensing_radius"):
             set_(name, require_positive(name, getattr(self, name)))
         set_("arrival_heading_tol", require_real("arrival_heading_tol", self.arrival_heading_tol, min_value=0.0,
@@ -374,6 +385,9 @@ class Scenario:
                     if not math.isfinite(out[f.name][k]):
                         out[f.name].pop(k)
                 out[f.name]["center"] = list(v.center)
+            elif f.name == "aircraft_type":
+                if v is not None:  # omitted when untyped (files reject nulls)
+                    out[f.name] = list(v)
             else:
                 out[f.name] = v
         return out

@@ -8,6 +8,7 @@ import numpy as np
 
 from dataclasses import fields
 
+from ..aircraft import normalise_types, type_limits
 from ..validation import InputError, require_array, require_mapping
 from .base import MAX_AIRCRAFT, AircraftLimits, Scenario, Workspace
 from .defaults import frame_defaults
@@ -58,6 +59,7 @@ def build_scenario(
     start_heading: np.ndarray | None = None,
     goal_heading: np.ndarray | None = None,
     limits: dict[str, Any] | None = None,
+    aircraft_type: Any = None,
     **overrides: Any,
 ) -> Scenario:
     """Build a scenario with the frame's defaults, overridden by ``limits`` and ``overrides``.
@@ -68,6 +70,10 @@ def build_scenario(
         start_pos, goal_pos: (N, 3). units: "normalised" or "si".
         workspace: the region. max_steps: integration steps before truncation.
         limits: per-field overrides of the fleet limits (scalars or (N,)).
+        aircraft_type: None, one ICAO type for all, or N types / None (units "si" only).
+            Typed aircraft get limits derived from OpenAP's WRAP model for their altitude
+            band (:func:`nfair_env.aircraft.type_limits`); precedence: frame defaults <
+            type-derived < ``limits``. Needs the ``aircraft`` extra (else ValueError).
         overrides: any other Scenario field (sep_h, dt, arrival_radius, ...).
     """
     unknown = set(overrides) - _SCENARIO_KEYS
@@ -80,7 +86,20 @@ def build_scenario(
     bearing = np.arctan2(goal_pos[:, 1] - start_pos[:, 1], goal_pos[:, 0] - start_pos[:, 0])
     if limits is not None:
         limits = require_mapping("limits", limits, allowed_keys=_LIMIT_FIELDS)
-    lim = {**d.pop("limits"), **(limits or {})}
+    types = normalise_types(aircraft_type, n)
+    lim = d.pop("limits")
+    if types is not None:
+        if units != "si":
+            raise InputError("aircraft_type", "aircraft_type needs units 'si' (types are defined in ATC units)")
+        idx = np.flatnonzero(np.array([t is not None for t in types]))
+        z_lo = np.minimum(start_pos[idx, 2], goal_pos[idx, 2])
+        z_hi = np.maximum(start_pos[idx, 2], goal_pos[idx, 2])
+        derived = type_limits([types[i] for i in idx], z_lo, z_hi)
+        for key, vals in derived.items():
+            full = np.broadcast_to(np.asarray(lim[key], dtype=np.float64), (n,)).copy()
+            full[idx] = vals
+            lim[key] = full
+    lim = {**lim, **(limits or {})}
     d.update(overrides)
     return Scenario(
         name=name,
@@ -91,5 +110,6 @@ def build_scenario(
         limits=AircraftLimits.broadcast(n, **lim),
         workspace=workspace,
         max_steps=max_steps,
+        aircraft_type=types,
         **d,
     )

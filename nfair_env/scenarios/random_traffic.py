@@ -7,6 +7,7 @@ from typing import Any
 import numpy as np
 
 from ..sim.kernels import horizontal_distance, normalised_separation
+from ..aircraft import Fleet
 from ..validation import InputError, describe, require_array, require_int, require_positive, require_real
 from .base import MAX_AIRCRAFT, Scenario, Workspace
 from .builder import build_scenario, check_overrides
@@ -78,6 +79,7 @@ def random_traffic(
     units: str = "normalised",
     density: float | None = None,
     min_start_sep: float = 2.0,
+    fleet: Any = None,
     **overrides: Any,
 ) -> Scenario:
     """Random traffic with conflicts ahead.
@@ -90,6 +92,12 @@ def random_traffic(
     10,000 NM^2, default 10), random tracks, routes of max(40 NM, 0.8 side), altitudes
     FL280-FL320, 30% with a +/-2000 ft level change.
 
+    ``fleet`` (ATC units only): a type string, ``{type: weight}`` mapping or (type, weight)
+    pairs (:class:`nfair_env.aircraft.Fleet`); each aircraft's type is drawn i.i.d. from
+    ``rng`` after the geometry, and its limits come from OpenAP (the ``aircraft`` extra).
+    Without ``fleet`` no extra random numbers are drawn (seeded scenarios are unchanged).
+    The conflict-ahead check flies every aircraft at the generic speed.
+
     Every start pair has normalised separation >= ``min_start_sep`` (so no LoS at t = 0),
     and the draw is repeated (at most MAX_TRIES times) until straight flight has a conflict.
 
@@ -99,6 +107,9 @@ def random_traffic(
     check_overrides("random_traffic", overrides)
     n_aircraft = require_int("n_aircraft", n_aircraft, min_value=2, max_value=MAX_AIRCRAFT)
     min_start_sep = require_real("min_start_sep", min_start_sep, min_value=1.0, max_value=100.0)
+    fleet = None if fleet is None else Fleet.parse(fleet)
+    if fleet is not None and units != "si":
+        raise InputError("fleet", "fleet needs units 'si' (random_atc); aircraft types are defined in ATC units")
     d = frame_defaults(units)
     # the draw uses one (the largest) protected zone; per-aircraft values are checked by Scenario.
     # A zone below 1e-6 of the frame's default is meaningless (and would underflow the
@@ -154,5 +165,7 @@ def random_traffic(
                 )
         if _has_conflict_ahead(start, goal, speed, sh, sv):
             name = "random" if units == "normalised" else "random_atc"
+            if fleet is not None:
+                overrides["aircraft_type"] = fleet.draw(n_aircraft, rng)
             return build_scenario(name, start, goal, units, ws, overrides.pop("max_steps", steps), **overrides)
     raise ValueError(f"no draw with a conflict ahead in {MAX_TRIES} tries; raise n_aircraft or density")
