@@ -10,6 +10,8 @@ their own venvs, see docs/ecosystem.md):
   ``env.rollout`` with random actions; agent steps counted from the ``mask``.
 * ``TorchRL native``: :func:`nfair_env.wrappers.torchrl.NfairTorchRLEnv`, an ``EnvBase``
   over the array step ``step_slots`` (same keys), the same rollout.
+* ``TorchRL batched``: :class:`nfair_env.wrappers.torchrl.NfairTorchRLVectorEnv`, 64 copies
+  as one ``batch_size=(64,)`` ``EnvBase`` over the batched simulator (same keys, copy axis first).
 * ``RLlib``: ``MultiAgentEnvRunner.sample(random_actions=True)`` in the driver (0 env
   runners) over :class:`nfair_env.wrappers.rllib.NfairMultiAgentEnv`.
 * ``AgileRL``: ``AsyncPettingZooVecEnv`` (1 subprocess copy, ``keep_finished_agents``),
@@ -95,6 +97,20 @@ def bench_torchrl_native(n: int, steps: int) -> tuple[int, float]:
     return int(td.get((GROUP, "mask")).sum()), dt
 
 
+def bench_torchrl_batched(n: int, steps: int, copies: int = 64) -> tuple[int, float]:
+    """:class:`NfairTorchRLVectorEnv`: ``copies`` copies in one batched simulator step."""
+    from nfair_env.wrappers.torchrl import GROUP, NfairTorchRLVectorEnv
+
+    kw = _env_kwargs(n)
+    env = NfairTorchRLVectorEnv(kw.pop("scenario"), num_envs=copies, seed=0, **kw)
+    env.rollout(5, break_when_any_done=False)  # warm-up
+    k = max(10, steps // copies)
+    t0 = time.perf_counter()
+    td = env.rollout(k, break_when_any_done=False)
+    dt = time.perf_counter() - t0
+    return int(td.get((GROUP, "mask")).sum()), dt
+
+
 def bench_rllib(n: int, steps: int) -> tuple[int, float]:
     from ray.rllib.env.multi_agent_env_runner import MultiAgentEnvRunner
 
@@ -136,6 +152,7 @@ CLIENTS = {
     "SB3 NfairVecEnv": ("stable_baselines3", bench_sb3),
     "TorchRL": ("torchrl", bench_torchrl),
     "TorchRL native (step_slots)": ("torchrl", bench_torchrl_native),
+    "TorchRL batched (64 copies)": ("torchrl", bench_torchrl_batched),
     "RLlib (sampling, 0 runners)": ("ray.rllib", bench_rllib),
     "AgileRL (async vec, 1 copy)": ("agilerl", bench_agilerl),
 }

@@ -47,7 +47,15 @@ def parallel_env(
 
 
 def split_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split keyword arguments into EnvConfig fields and scenario options."""
+    """Split keyword arguments into EnvConfig fields and scenario options.
+
+    ``max_cycles`` (PettingZoo's name for the step limit) becomes ``max_steps``.
+    """
+    kwargs = dict(kwargs)
+    if "max_cycles" in kwargs:
+        if "max_steps" in kwargs:
+            raise ValueError("give either max_cycles or max_steps (the same limit), not both")
+        kwargs["max_steps"] = kwargs.pop("max_cycles")
     cfg = {k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS}
     return cfg, {k: v for k, v in kwargs.items() if k not in _CONFIG_FIELDS}
 
@@ -63,7 +71,8 @@ def vector_env(
         num_envs: B, the number of copies (>= 1).
         config: an :class:`EnvConfig`; or give its fields as keyword arguments.
         autoreset_mode: "next_step" (Gymnasium's default), "same_step" or "disabled".
-        kwargs: EnvConfig fields and scenario options (e.g. ``n_aircraft``).
+        kwargs: EnvConfig fields and scenario options (e.g. ``n_aircraft``); ``max_cycles``
+            is accepted as PettingZoo's name for ``max_steps``.
     """
     cfg_kw, options = split_kwargs(kwargs)
     if config is not None and cfg_kw:

@@ -151,3 +151,33 @@ def test_native_env_in_a_serial_batch():
     td = env.rollout(65, break_when_any_done=False)
     assert td.batch_size == (2, 65)
     assert td.get(("next", "done")).squeeze(-1).sum(-1).tolist() == [2, 2]  # each copy: 2 episodes of 30 steps
+
+
+def test_batched_env_specs_partial_resets_and_copies_equal_single_envs():
+    """NfairTorchRLVectorEnv: B = 3 copies in one simulator step; copy b seeded s + b equals the
+    single native env seeded s + b across two episodes (TorchRL resets only the finished copies)."""
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv, NfairTorchRLVectorEnv
+
+    venv = NfairTorchRLVectorEnv(staggered(), num_envs=3, max_cycles=200, seed=7)
+    check_env_specs(venv)
+    venv = NfairTorchRLVectorEnv(staggered(), num_envs=3, max_cycles=200, seed=7)
+    td = venv.rollout(450, policy=straight_policy, break_when_any_done=False)
+    assert td.batch_size == (3, 450)
+    assert td.get(("next", "done")).squeeze(-1).sum(-1).tolist() == [2, 2, 2]  # episodes of 200 steps
+    for b in range(3):
+        single = NfairTorchRLEnv(staggered(), max_cycles=200, seed=7 + b).rollout(
+            450, policy=straight_policy, break_when_any_done=False)
+        for k in (("next", GROUP, "observation"), ("next", GROUP, "reward"), ("next", GROUP, "done"),
+                  ("next", GROUP, "mask"), ("next", "done"), ("next", "state")):
+            x, y = td.get(k)[b], single.get(k)
+            assert torch.equal(x, y), (b, k)
+
+
+def test_batched_env_random_policy_rollout():
+    from nfair_env.wrappers.torchrl import NfairTorchRLVectorEnv
+
+    venv = NfairTorchRLVectorEnv("random_atc", num_envs=16, n_aircraft=5, max_cycles=40, seed=0)
+    td = venv.rollout(100, break_when_any_done=False)
+    assert td.batch_size == (16, 100)
+    assert torch.isfinite(td.get(("next", GROUP, "observation"))).all()
+    assert td.get(("next", "done")).any()

@@ -171,3 +171,126 @@ class NfairTorchRLEnv(EnvBase):
     def _set_seed(self, seed: int | None):
         self._seed = seed
         return seed
+
+
+class NfairTorchRLVectorEnv(EnvBase):
+    """B copies of nfair as one batched TorchRL ``EnvBase`` (``batch_size=(B,)``) over the batched simulator.
+
+    The keys of :class:`NfairTorchRLEnv` with a leading copy axis: ``("aircraft",
+    "observation")`` (B, N, obs_dim), ``("aircraft", "action")`` (B, N, 3),
+    ``("aircraft", "reward" | "done" | "terminated" | "truncated")`` (B, N, 1),
+    ``("aircraft", "mask")`` (B, N), root ``done`` / ``terminated`` / ``truncated`` (B, 1) and
+    ``state`` (B, N * 13). One step is one :class:`nfair_env.sim.Simulator` step of every copy
+    (no per-copy loop, no per-agent dicts). TorchRL resets the copies whose root ``done`` is
+    set (``"_reset"`` mask), and only those; copy b of a batch first reset with seed s is
+    seeded ``s + b`` (Gymnasium's convention), so it flies the episodes of
+    ``NfairTorchRLEnv(..., seed=s + b)`` under the same actions.
+
+    Args:
+        scenario: registered name, JSON path or Scenario.
+        num_envs: B >= 1.
+        return_state: add the global state.
+        device: torch device.
+        seed: seed of the first reset.
+        kwargs: EnvConfig fields (``max_cycles`` too) and scenario options.
+    """
+
+    def __init__(self, scenario: Any = "paper5", num_envs: int = 1, return_state: bool = True, device: str = "cpu",
+                 seed: int | None = None, **kwargs: Any) -> None:
+        if kwargs.get("keep_finished_agents"):
+            raise ValueError("keep_finished_agents must be False with TorchRL (it masks finished agents itself)")
+        if "max_cycles" in kwargs:
+            if "max_steps" in kwargs:
+                raise ValueError("give either max_cycles or max_steps (the same limit), not both")
+            kwargs["max_steps"] = kwargs.pop("max_cycles")
+        self.venv = nfair_env.vector_env(scenario, num_envs=num_envs, autoreset_mode="disabled", **kwargs)
+        b, n = self.venv.num_envs, self.venv.n_aircraft
+        super().__init__(device=device, batch_size=torch.Size([b]))
+        self.return_state = bool(return_state)
+        self._seed = seed
+        self.n_agents = n
+        ob = self.venv.single_observation_space
+        dev = self.device
+        obs_spec = Composite(
+            {GROUP: Composite(
+                {"observation": Bounded(float(ob.low.min()), float(ob.high.max()), (b, n, ob.shape[0]),
+                                        dtype=torch.float32, device=dev),
+                 "mask": Categorical(2, (b, n), dtype=torch.bool, device=dev)},
+                shape=(b, n), device=dev)},
+            shape=(b,), device=dev,
+        )
+        if self.return_state:
+            ss = self.venv.single_state_space
+            obs_spec["state"] = Bounded(torch.as_tensor(ss.low).expand(b, -1), torch.as_tensor(ss.high).expand(b, -1),
+                                        (b,) + ss.shape, dtype=torch.float32, device=dev)
+        self.observation_spec = obs_spec
+        self.action_spec = Composite(
+            {GROUP: Composite({"action": Bounded(-1.0, 1.0, (b, n, 3), dtype=torch.float32, device=dev)},
+                              shape=(b, n), device=dev)},
+            shape=(b,), device=dev,
+        )
+        self.reward_spec = Composite(
+            {GROUP: Composite({"reward": Unbounded((b, n, 1), dtype=torch.float32, device=dev)},
+                              shape=(b, n), device=dev)},
+            shape=(b,), device=dev,
+        )
+        flag = {k: Categorical(2, (b, n, 1), dtype=torch.bool, device=dev) for k in ("done", "terminated", "truncated")}
+        self.done_spec = Composite(
+            {**{k: Categorical(2, (b, 1), dtype=torch.bool, device=dev) for k in ("done", "terminated", "truncated")},
+             GROUP: Composite(flag, shape=(b, n), device=dev)},
+            shape=(b,), device=dev,
+        )
+        self._term = np.zeros((b, n), bool)
+        self._trunc = np.zeros((b, n), bool)
+        self._was_reset = False
+
+    def _out(self, obs: np.ndarray) -> TensorDict:
+        t = torch.as_tensor
+        dev = self.device
+        term, trunc = self._term, self._trunc
+        ended = term | trunc
+        b, n = term.shape
+        group = TensorDict({"observation": t(obs, device=dev), "mask": t(~ended, device=dev),
+                            "done": t(ended[..., None].copy(), device=dev),
+                            "terminated": t(term[..., None].copy(), device=dev),
+                            "truncated": t(trunc[..., None].copy(), device=dev)}, batch_size=(b, n), device=dev)
+        out = {GROUP: group, "done": t(ended.all(axis=1, keepdims=True), device=dev),
+               "terminated": t(term.all(axis=1, keepdims=True), device=dev),
+               "truncated": t(trunc.all(axis=1, keepdims=True), device=dev)}
+        if self.return_state:
+            out["state"] = t(self.venv.state(), device=dev)
+        return TensorDict(out, batch_size=self.batch_size, device=dev)
+
+    def _reset(self, tensordict=None, **kwargs):
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(-1).cpu().numpy().astype(bool)
+        if not self._was_reset or mask is None or mask.all():
+            copies = None
+            self._term[:] = False
+            self._trunc[:] = False
+        else:
+            copies = np.flatnonzero(mask)
+            self._term[copies] = False
+            self._trunc[copies] = False
+        seed = self._seed if copies is None else None
+        self.venv.reset(seed=seed, options=None if copies is None else {"copies": copies})
+        self._seed = None
+        self._was_reset = True
+        return self._out(self.venv.sim.observe())
+
+    def _step(self, tensordict):
+        act = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
+        was = ~(self._term | self._trunc)  # flying before the step
+        act[~was] = 0.0  # rows of finished aircraft are ignored (may be anything)
+        obs, rew, term, trunc, _ = self.venv.step(act)
+        self._term |= term
+        self._trunc |= trunc
+        obs = obs * was[..., None]
+        out = self._out(obs)
+        out.set((GROUP, "reward"), torch.as_tensor((rew * was)[..., None], dtype=torch.float32, device=self.device))
+        return out
+
+    def _set_seed(self, seed: int | None):
+        self._seed = seed
+        return seed
