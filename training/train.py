@@ -104,30 +104,21 @@ class TrainResult:
 
 # ---------------------------------------------------------------------- evaluation helpers
 def run_episodes(policy: Any, scenario: Any, env_kwargs: dict[str, Any], seeds: Sequence[int]) -> list:
-    """Run one episode per seed with ``policy``; return the env's ``EpisodeMetrics`` of each."""
-    import nfair_env
+    """One episode per seed with ``policy``; the env's ``EpisodeMetrics`` of each.
 
-    env = nfair_env.parallel_env(scenario, **env_kwargs)
-    out = []
-    try:
-        for s in seeds:
-            env.reset(seed=int(s))
-            policy.reset(env)
-            for _ in range(_episode_bound(env)):  # bounded: the env truncates at max_steps
-                if not env.agents:
-                    break
-                env.step(policy.act(env))
-            out.append(env.episode_metrics())
-    finally:
-        env.close()
-    return out
+    Through the one evaluator, :func:`training.evaluate.evaluate_seeds`: a batched reference
+    (NF, direct, MVP) flies all seeds as one simulator batch, a learned policy one env per seed.
+    """
+    from dataclasses import fields
 
+    from nfair_env.metrics import EpisodeMetrics
 
-def _episode_bound(env: Any) -> int:
-    """More env steps than any episode of ``env`` can last (it truncates at max_steps)."""
-    cfg = env.config
-    bound = int(cfg.max_steps or math.ceil(env.scenario.max_steps / cfg.substeps))
-    return max(bound, int(env.max_steps)) + 2
+    from .evaluate import evaluate_seeds
+
+    names = {f.name for f in fields(EpisodeMetrics)}
+    eps, _ = evaluate_seeds(getattr(policy, "name", "policy"), scenario, [int(s) for s in seeds],
+                            env_kwargs=env_kwargs, policy=policy)
+    return [EpisodeMetrics(**{k: v for k, v in e["metrics"].items() if k in names}) for e in eps]
 
 
 def summarise_metrics(metrics: Sequence[Any]) -> dict[str, Any]:
