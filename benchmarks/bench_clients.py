@@ -1,7 +1,7 @@
 """Throughput of nfair through RL clients: random-policy rollouts and RLlib PPO iterations.
 
 Rows (only the clients importable in the running venv are measured; RLlib and AgileRL need
-their own venvs, see docs/ecosystem.md):
+their own venvs, see the README, "Use with RL libraries"):
 
 * ``nfair dict``: ``env.step({agent: random action})`` on the PettingZoo env itself.
 * ``SB3 NfairVecEnv``: ``training.vec_env.NfairVecEnv`` (one VecEnv slot per aircraft,

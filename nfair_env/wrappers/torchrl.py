@@ -15,7 +15,7 @@ Do not combine with ``keep_finished_agents=True`` (TorchRL masks agents itself, 
 its info spec from the reset infos).
 
 :class:`NfairTorchRLEnv` gives the same keys as a native ``EnvBase`` over nfair's array step
-``step_slots`` (no per-agent dicts; 2-5x the wrapper's throughput, docs/ecosystem.md).
+``step_slots`` (no per-agent dicts; 2-5x the wrapper's throughput, README "Use with RL libraries").
 This module imports torch, tensordict and torchrl.
 """
 
