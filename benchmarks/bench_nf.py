@@ -73,8 +73,15 @@ def random_traffic(n: int, rng: np.random.Generator, neighbours: float = 4.5) ->
             break
         bad = np.unique(pr[:, 0])
         pos[bad] = ball(bad.size, rc)
+    goals = ball(n, 0.8)
+    for _ in range(50):  # bounded: resample goals that touch another (a valid scenario needs them apart)
+        pr = neighbour_pairs(goals, 2.2 * r)
+        if pr.shape[0] == 0:
+            break
+        bad = np.unique(pr[:, 0])
+        goals[bad] = ball(bad.size, 0.8)
     return dict(
-        pos=pos, goals=ball(n, 0.8), heading=rng.uniform(-math.pi, math.pi, n),
+        pos=pos, goals=goals, heading=rng.uniform(-math.pi, math.pi, n),
         goal_heading=rng.uniform(-math.pi, math.pi, n), ds=ds, radius=r,
     )
 

@@ -196,7 +196,7 @@ def test_large_n_uses_sparse_paths_and_agrees_with_dense():
     """Above DENSE_MAX_N the env uses kd-tree pair routines; metrics must agree with a dense recomputation."""
     import importlib
     env_mod = importlib.import_module("nfair_env.env")
-    env = nfair_env.parallel_env(scenario="random_atc", n_aircraft=80, density=40.0, record_history=True)
+    env = nfair_env.parallel_env(scenario="random_atc", n_aircraft=110, density=40.0, record_history=True)
     env.reset(seed=1)
     assert env.n_slots > env_mod.DENSE_MAX_N
     rng = np.random.default_rng(0)

@@ -204,12 +204,13 @@ def test_vector_env_api():
 def test_sparse_path_batched_equals_single():
     """Above DENSE_MAX_N the simulator uses a spatial index per copy; copy 1 seeded 1 = the env seeded 1."""
     n = DENSE_MAX_N + 6
-    sim = Simulator("circle", 2, nfair_env.EnvConfig(max_steps=60), {"n_aircraft": n}, autoreset_mode="disabled")
+    opts = {"n_aircraft": n, "density": 40.0}
+    sim = Simulator("random_atc", 2, nfair_env.EnvConfig(max_steps=60), opts, autoreset_mode="disabled")
     assert not sim.dense
     sim.reset(seed=0)
     for _ in range(60):  # bounded
         sim.step(np.zeros((2, n, 3)))
-    env = nfair_env.parallel_env("circle", n_aircraft=n, max_steps=60)
+    env = nfair_env.parallel_env("random_atc", max_steps=60, **opts)
     env.reset(seed=1)
     for _ in range(60):  # bounded
         if not env.agents:

@@ -14,7 +14,10 @@ import numpy as np
 
 #: Up to this many aircraft per copy, pairwise work is dense ((B, N, N) matrices with a
 #: masked diagonal); above it, it uses a spatial index per copy (``scipy.spatial.cKDTree``).
-DENSE_MAX_N = 64
+#: Measured here: dense is faster up to 100 for the simulator (N = 100: 122k vs 101k
+#: agent-steps/s) and for ``conflicts.detect`` (0.12 vs 0.28 ms). A dense step holds a few
+#: (B, N, N) float64 work arrays: ~80 MB each at B = 1024, N = 100.
+DENSE_MAX_N = 100
 
 
 def horizontal_distance(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
