@@ -61,6 +61,61 @@ def _cli(main, argv, match: str) -> str:
     return "clear" if match in (text.strip().splitlines() or [""])[-1] else "vague"
 
 
+#: Bad values for one aircraft's action (and, stacked, for whole action arrays).
+BAD_ACTION_VALUES = [
+    [10**400, 0, 0], ["1e5", "0", "0"], "abc", [1 + 2j, 0, 0], None, {"u": 1}, {1, 2, 3}, object(),
+    [True, False, True], [True, 0, 0], [[0, 0], [0]], [0, 0], [0, 0, 0, 0], [[0, 0, 0]],
+    [float("nan"), 0, 0], [0, float("inf"), 0], [0, 0, -float("inf")], [1e400, 0, 0], [0, None, 0], [b"1", 0, 0],
+]
+
+
+def _audit_actions(count) -> None:
+    """Bad actions through env.step (one live agent's entry), step_slots, vector_env.step and the SB3 VecEnv."""
+    import numpy as np
+
+    import nfair_env
+
+    def stacked(bad, shape):
+        """Nested lists of zeros of ``shape`` with row 0 replaced by ``bad`` (a user's list, as
+        given: a float array built from it would already have turned True into 1.0, which no
+        env can tell from a float); ``bad`` itself when it is not a row of 3."""
+        try:
+            if len(bad) != 3 or isinstance(bad, (str, dict, set)):
+                return bad
+        except TypeError:
+            return bad
+        rows = [[0.0, 0.0, 0.0] for _ in range(int(np.prod(shape[:-1])))]
+        rows[0] = list(bad)
+        return rows if len(shape) == 2 else [rows[k * shape[1]:(k + 1) * shape[1]] for k in range(shape[0])]
+
+    for bad in BAD_ACTION_VALUES:
+        env = nfair_env.parallel_env("paper5")
+        env.reset(seed=0)
+        acts = {a: np.zeros(3, np.float32) for a in env.agents}
+        acts["aircraft_0"] = bad
+        count("actions to step/step_slots/vector/SB3", _classify(lambda: env.step(acts), "action"))
+        count("actions to step/step_slots/vector/SB3",
+              _classify(lambda: env.step_slots(stacked(bad, (5, 3))), "action"))
+        venv = nfair_env.vector_env("paper5", num_envs=2)
+        venv.reset(seed=0)
+        count("actions to step/step_slots/vector/SB3",
+              _classify(lambda: venv.step(stacked(bad, (2, 5, 3))), "action"))
+        try:
+            from training.vec_env import NfairVecEnv
+        except ImportError:  # no SB3 here
+            continue
+        sb3 = NfairVecEnv("paper5", n_envs=1, seed=0)
+        sb3.reset()
+        count("actions to step/step_slots/vector/SB3", _classify(lambda: sb3.step(stacked(bad, (5, 3))), "action"))
+    env = nfair_env.parallel_env("paper5")
+    env.reset(seed=0)
+    zero = np.zeros(3, np.float32)
+    dict_cases = [[zero] * 5, {"aircraft_0": zero}, {**{a: zero for a in env.agents}, "aircraft_9": zero},
+                  {**{a: zero for a in env.agents}, 7: zero}, None, "step", {a: zero for a in env.agents[1:]}]
+    for acts in dict_cases:
+        count("actions to step/step_slots/vector/SB3", _classify(lambda: env.step(acts), "action"))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--tables", default=str(Path(__file__).resolve().parent), help="folder of the test tables")
@@ -118,6 +173,7 @@ def main() -> None:
 
     for argv, match in tc._bad_cli_cases(tmp):
         count("CLI arguments", _cli(cli_main, argv, match))
+    _audit_actions(count)
     cols = ["clear", "vague", "traceback", "accepted"]
     print("| category | tried | clear error | vague error | traceback (not ValueError) | silently accepted |")
     print("|---|---|---|---|---|---|")
