@@ -28,8 +28,9 @@ class DirectPolicy:
     Reference heading: the bearing to the goal, blended linearly into the goal heading
     phi_d over the last ``align_radius`` of horizontal distance:
     ``ref = phi_d + min(1, d_h / align_radius) * wrap(bearing - phi_d)``.
-    Turn rate: ``omega = clip(wrap(ref - phi) / dt, +-omega_max)`` (dead-beat within the
-    limit). Vertical speed: ``w = clip((z_d - z) / dt, tan(alpha_D) u, tan(alpha_C) u)``.
+    Turn rate: ``omega = clip(wrap(ref - phi) / T, +-omega_max)`` with T the time an action is
+    held, dt x substeps (dead-beat within the limit). Vertical speed:
+    ``w = clip((z_d - z) / T, tan(alpha_D) u, tan(alpha_C) u)``.
     Horizontal speed: u_d.
 
     ``controls`` takes one env's (``TrafficState``, ``Scenario``) -> (N, 3) or a batch
@@ -53,13 +54,16 @@ class DirectPolicy:
     def reset(self, env: "NfairParallelEnv") -> None:
         """Nothing to prepare (stateless)."""
 
-    def controls(self, traffic: Traffic | TrafficState, scenario: ScenarioBatch | Scenario) -> np.ndarray:
+    def controls(self, traffic: Traffic | TrafficState, scenario: ScenarioBatch | Scenario,
+                 hold_time: float | None = None) -> np.ndarray:
         """[u, w, omega] in the scenarios' units for all slots (zeros where inactive).
 
         Args:
             traffic: a batched :class:`Traffic` (B, N), or one env's :class:`TrafficState` (N,).
             scenario: the :class:`ScenarioBatch` of ``traffic``, or the env's :class:`Scenario`
                 (anything with ``limits``, ``dt``, ``target_radius`` and ``arrival_radius``).
+            hold_time: how long the controls are held (time units; the dead-beat horizon);
+                default ``scenario.hold_time`` (a batch: dt x substeps), else ``scenario.dt``.
 
         Returns:
             (B, N, 3) for a batch, (N, 3) for a single env.
@@ -71,7 +75,8 @@ class DirectPolicy:
         elif r_al is None:
             r_al = max(scenario.target_radius, 2.0 * scenario.arrival_radius)
         u, w, omega = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al,
-                                      scenario.limits, scenario.dt)
+                                      scenario.limits, getattr(scenario, "hold_time", scenario.dt) if hold_time is None
+                                      else hold_time)
         out = np.stack([u, w, omega], axis=-1)
         out[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return out
@@ -79,7 +84,8 @@ class DirectPolicy:
     def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents."""
         traffic = env.traffic
-        c = self.controls(traffic, env.scenario)
+        substeps = int(getattr(getattr(env, "config", None), "substeps", 1) or 1)
+        c = self.controls(traffic, env.scenario, env.scenario.dt * substeps)
         actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], env.scenario.limits)
         actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)

@@ -456,7 +456,8 @@ class MVPPolicy:
         Args:
             traffic: the :class:`~nfair_env.sim.state.Traffic` of B copies.
             scenarios: their :class:`~nfair_env.sim.state.ScenarioBatch`.
-            step_time: time the controls are held (time units); default ``scenarios.dt``.
+            step_time: time the controls are held (time units); default ``scenarios.hold_time``
+                (dt x the simulator's substeps).
 
         Returns:
             (B, N, 3) float64 in the scenario's units, within the aircraft limits.
@@ -464,7 +465,7 @@ class MVPPolicy:
         opt = self.options
         b, n = traffic.pos.shape[:2]
         bn = b * n
-        T = float(scenarios.dt if step_time is None else step_time)
+        T = float(getattr(scenarios, "hold_time", scenarios.dt) if step_time is None else step_time)
         mem = self._memory(traffic, scenarios)
         pos = traffic.pos.reshape(bn, 3)
         vel = traffic.vel.reshape(bn, 3)

@@ -280,3 +280,23 @@ def test_sb3_vecenv_rejects_nan_actions():
     venv.reset()
     with pytest.raises(ValueError, match="finite"):
         venv.step(np.full((5, 3), np.nan, np.float32))
+
+
+def test_direct_policy_dead_beats_over_the_held_time():
+    """With substeps = 5 an action is held 5 dt: the batched and the env path of DirectPolicy use
+    that horizon (the turn rate that reaches the reference heading at the end of the held time)."""
+    from baselines.direct import DirectPolicy
+    from nfair_env.dynamics import controls_to_actions
+
+    venv = nfair_env.vector_env("crossing_atc", num_envs=1, substeps=5)
+    venv.reset(seed=0)
+    assert venv.scenarios.hold_time == 5 * venv.scenarios.dt
+    env = nfair_env.parallel_env("crossing_atc", substeps=5)
+    env.reset(seed=0)
+    pol = DirectPolicy()
+    c = pol.controls(venv.traffic, venv.scenarios)[0]
+    a_batch = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], venv.scenarios.limits.row(0))
+    a_env = np.stack([pol.act(env)[a] for a in env.agents])
+    np.testing.assert_array_equal(a_batch, a_env)
+    c1 = pol.controls(venv.traffic, venv.scenarios, hold_time=venv.scenarios.dt)[0]
+    assert np.all(np.abs(c1[:, 2]) >= np.abs(c[:, 2]))  # a 1-dt horizon turns at least as hard

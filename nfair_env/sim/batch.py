@@ -160,6 +160,7 @@ class Simulator:
         self.np_random: list[np.random.Generator] = [seeding.np_random(0)[0] for _ in range(b)]
         self._seeded = np.zeros(b, bool)
         self.scenarios = ScenarioBatch(b, n, template.dt, template.units)
+        self.scenarios.hold_time = float(template.dt) * self.config.substeps
         self.traffic = Traffic(
             pos=np.zeros((b, n, 3)), heading=np.zeros((b, n)), u=np.zeros((b, n)), w=np.zeros((b, n)),
             omega=np.zeros((b, n)), active=np.zeros((b, n), bool), goal=np.zeros((b, n, 3)),

@@ -141,6 +141,8 @@ class ScenarioBatch:
         ws_z_min, ws_z_max: (B,) cylinder band (-inf/inf for spheres).
         dt: the substep (time units), the same for every copy. units: "normalised" or "si",
             the same for every copy.
+        hold_time: how long one action is held (time units): ``dt`` times the simulator's
+            substeps (``dt`` for a batch built outside a simulator). Dead-beat guidance divides by it.
         scenario_id: (B,) int64, incremented whenever copy b gets a new scenario.
     """
 
@@ -148,6 +150,7 @@ class ScenarioBatch:
         b, n = int(n_envs), int(n_aircraft)
         self.n_envs, self.n_aircraft = b, n
         self.dt, self.units = float(dt), str(units)
+        self.hold_time = float(dt)
         self.scenarios: list[Scenario | None] = [None] * b
         self.limits = BatchLimits.empty(b, n)
         self.start_pos = np.zeros((b, n, 3))
