@@ -182,7 +182,6 @@ class Simulator:
         self._static_own = np.zeros((b, n, 5))
         self._v_scale = np.ones(b)
         self._goal_scale = np.ones(b)
-        self._ws_r2 = np.ones(b)
         self._act_base = np.zeros((b, n, 3))
         self._act_hi = np.zeros((b, n, 3))
         self._act_lo = np.zeros((b, n, 3))
@@ -305,7 +304,6 @@ class Simulator:
              lim.omega_max * sensing / ud], axis=-1)
         self._v_scale[b] = float(np.max(sc.sep_h) / np.max(sc.sep_v))
         self._goal_scale[b] = float(sc.workspace.horizontal_radius)
-        self._ws_r2[b] = float(sc.workspace.radius) ** 2
         ws = sc.workspace
         self._arr_r[b] = sc.arrival_radius
         self._head_tol[b] = sc.arrival_heading_tol
