@@ -175,12 +175,30 @@ def flight_path_angle(u: np.ndarray, w: np.ndarray) -> np.ndarray:
     return np.arctan2(w, np.abs(u))
 
 
-def limit_violations(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits: AircraftLimits, rtol: float = 1e-9) -> np.ndarray:
-    """(N,) bool: controls outside the limits (with a relative tolerance for rounding)."""
+def limit_tables(limits: AircraftLimits, rtol: float = 1e-9) -> tuple[np.ndarray, np.ndarray]:
+    """The limits as two (..., N, 3) tables (lo, hi) of the packed controls [u, alpha, omega].
+
+    With a relative tolerance ``rtol`` for rounding: u in [u_min, u_max] +/- rtol max|u|,
+    the flight-path angle alpha in [alpha_D, alpha_C] and |omega| <= omega_max, each widened by
+    ``rtol``. ``limits``: :class:`AircraftLimits` (N,) or a batched ``BatchLimits`` (B, N).
+    """
     tol_u = rtol * np.maximum(np.abs(limits.u_max), np.abs(limits.u_min))
-    au = np.abs(u)
-    bad = (u < limits.u_min - tol_u) | (u > limits.u_max + tol_u)
-    bad |= np.abs(omega) > limits.omega_max * (1 + rtol)
-    bad |= w > limits.tan_climb * au + tol_u
-    bad |= w < limits.tan_descent * au - tol_u
-    return bad
+    grow = 1.0 + rtol
+    lo = np.stack([limits.u_min - tol_u, limits.descent_limit * grow, -limits.omega_max * grow], axis=-1)
+    hi = np.stack([limits.u_max + tol_u, limits.climb_limit * grow, limits.omega_max * grow], axis=-1)
+    return lo, hi
+
+
+def limit_mask(phys: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(..., N, 3) bool: components of packed controls [u, alpha, omega] outside :func:`limit_tables`."""
+    return (phys < lo) | (phys > hi)
+
+
+def limit_violations(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits: AircraftLimits, rtol: float = 1e-9) -> np.ndarray:
+    """(..., N) bool: controls outside the limits (speed, flight-path angle atan(w/|u|), turn rate).
+
+    The one limit test (:func:`limit_tables`, :func:`limit_mask`); the simulator runs it on the
+    packed commands with tables cached per copy.
+    """
+    phys = np.stack([np.asarray(u, float), flight_path_angle(u, w), np.asarray(omega, float)], axis=-1)
+    return np.logical_or.reduce(limit_mask(phys, *limit_tables(limits, rtol)), axis=-1)

@@ -11,28 +11,11 @@ import pytest
 pytest.importorskip("agilerl")
 
 import nfair_env  # noqa: E402
-from nfair_env.scenarios import AircraftLimits, Scenario, Workspace, save_scenario  # noqa: E402
+from nfair_env.scenarios import save_scenario  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def early_finishers() -> Scenario:
-    """3 aircraft; aircraft 0 arrives on step 6 whatever it does (speed 4.9e-4 to 5e-4 per step,
-    turns <= 1e-4 rad per step, 0.01275 from its goal, arrival radius 0.01), aircraft 1 and 2
-    fly on, so every longer episode has an aircraft frozen for part of it."""
-    lim = AircraftLimits.broadcast(3, u_min=[4.9e-4, -2e-3, -2e-3], u_max=[5e-4, 2e-3, 2e-3], u_desired=5e-4,
-                                   omega_max=[1e-4, 0.05, 0.05], climb_limit=np.deg2rad(15),
-                                   descent_limit=np.deg2rad(-20), radius=0.025)
-    return Scenario(
-        name="early_finishers",
-        start_pos=np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]),
-        start_heading=np.array([0.0, np.pi, -np.pi / 2]),
-        goal_pos=np.array([[0.01275, 0.0, 0.0], [-0.6, 0.0, 0.0], [0.0, -0.6, 0.0]]),
-        goal_heading=np.array([0.0, np.pi, -np.pi / 2]),
-        limits=lim, sep_h=0.05, sep_v=0.05, lookahead=100.0, workspace=Workspace("sphere", (0, 0, 0), 1.0),
-        dt=1.0, max_steps=500, target_radius=0.01, arrival_radius=0.01,
-        arrival_heading_tol=np.deg2rad(10), sensing_radius=0.3,
-    )
+sys.path.insert(0, str(ROOT / "tests"))
+from early_finisher import arrive_at_step_six as early_finishers  # noqa: E402
 
 
 def test_async_vec_env_keeps_every_agent_and_resets():

@@ -1,5 +1,8 @@
 """RLlib adapter and shared-policy PPO (run in the RLlib venv: ``pytest tests_rllib``)."""
 
+import pathlib
+import sys
+
 import numpy as np
 import pytest
 
@@ -10,33 +13,10 @@ from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv  # noqa:
 from ray.rllib.utils.pre_checks.env import check_multiagent_environments  # noqa: E402
 
 import nfair_env  # noqa: E402
-from nfair_env.scenarios import AircraftLimits, Scenario, Workspace  # noqa: E402
+
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "tests"))
+from early_finisher import ARRIVAL_STEP, arrive_at_step_six  # noqa: E402
 from nfair_env.wrappers.rllib import NfairMultiAgentEnv, shared_policy_ppo_config  # noqa: E402
-
-
-#: The env step on which aircraft 0 of :func:`arrive_at_step_six` arrives, whatever it does.
-ARRIVAL_STEP = 6
-
-
-def arrive_at_step_six() -> Scenario:
-    """Aircraft 0 arrives on step 6 whatever its actions: it flies 4.9e-4 to 5e-4 per step
-    (its speed range), turns at most 1e-4 rad per step, and starts 0.01275 from its goal
-    (arrival radius 0.01): 5 steps cover at most 0.0025, 6 at least 0.00294. A valid scenario
-    cannot make it arrive on step 1 (the goal must lie beyond arrival radius + one substep).
-    Aircraft 1 and 2 are far from their goals."""
-    lim = AircraftLimits.broadcast(3, u_min=[4.9e-4, -2e-3, -2e-3], u_max=[5e-4, 2e-3, 2e-3], u_desired=5e-4,
-                                   omega_max=[1e-4, 0.05, 0.05], climb_limit=np.deg2rad(15),
-                                   descent_limit=np.deg2rad(-20), radius=0.025)
-    return Scenario(
-        name="arrive_at_step_six",
-        start_pos=np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [0.0, 0.5, 0.0]]),
-        start_heading=np.array([0.0, np.pi, -np.pi / 2]),
-        goal_pos=np.array([[0.01275, 0.0, 0.0], [-0.6, 0.0, 0.0], [0.0, -0.6, 0.0]]),
-        goal_heading=np.array([0.0, np.pi, -np.pi / 2]),
-        limits=lim, sep_h=0.05, sep_v=0.05, lookahead=100.0, workspace=Workspace("sphere", (0, 0, 0), 1.0),
-        dt=1.0, max_steps=500, target_radius=0.01, arrival_radius=0.01,
-        arrival_heading_tol=np.deg2rad(10), sensing_radius=0.3,
-    )
 
 
 def random_actions(env, rng):

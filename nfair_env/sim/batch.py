@@ -36,7 +36,8 @@ import numpy as np
 from gymnasium.utils import seeding
 
 from ..config import EnvConfig
-from ..dynamics import action_map_tables, advance_on_arc, apply_action_map, arc_chord, wrap_angle
+from ..dynamics import (action_map_tables, advance_on_arc, apply_action_map, arc_chord, limit_mask, limit_tables,
+                        wrap_angle)
 from ..metrics import SEPARATION_CAP, EpisodeMetrics, MetricsAccumulator
 from ..observations import build_observations, observation_size
 from ..rewards import TERM_INDEX, RewardAccumulator
@@ -92,9 +93,10 @@ def _cnz(x: np.ndarray) -> int:
 
 
 def _norm3(v: np.ndarray) -> np.ndarray:
-    """(...,) Euclidean norm of (..., 3) vectors (one formula for every distance-to-goal)."""
-    x, y, z = v[..., 0], v[..., 1], v[..., 2]
-    return np.sqrt(x * x + y * y + z * z)
+    """(...,) Euclidean norm of (..., 3) vectors: ``hypot(hypot(x, y), z)``, the step's own
+    distance-to-goal formula (``hypot(|gxy - pxy|, gz - pz)``), so the first substep's
+    progress is not off by rounding."""
+    return np.hypot(np.hypot(v[..., 0], v[..., 1]), v[..., 2])
 
 
 def _seed_list(seed: int | Sequence[int] | None, k: int) -> list[int | None]:
@@ -291,10 +293,8 @@ class Simulator:
         self._inv_step[b] = 1.0 / (ud * sc.dt)
         # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.action_map_tables)
         self._act_base[b], self._act_hi[b], self._act_lo[b] = action_map_tables(lim)
-        # limit check on the applied [u, alpha, omega], with dynamics.limit_violations' tolerance
-        tol_u = 1e-9 * np.maximum(np.abs(lim.u_max), np.abs(lim.u_min))
-        self._lim_lo[b] = np.stack([lim.u_min - tol_u, lim.descent_limit * (1 + 1e-9), -lim.omega_max * (1 + 1e-9)], -1)
-        self._lim_hi[b] = np.stack([lim.u_max + tol_u, lim.climb_limit * (1 + 1e-9), lim.omega_max * (1 + 1e-9)], -1)
+        # the limit test on the applied [u, alpha, omega] (dynamics.limit_tables)
+        self._lim_lo[b], self._lim_hi[b] = limit_tables(lim)
         # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
         self._effort_w[b] = 1.0 / (3.0 * np.stack(
             [lim.u_max - lim.u_min, np.maximum(lim.climb_limit, -lim.descent_limit), lim.omega_max], axis=-1))
@@ -438,7 +438,7 @@ class Simulator:
         # ---- what the held controls fix for the whole step
         dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
         effort = np.einsum("bnk,bnk->bn", dev, self._effort_w)
-        viol = (phys < self._lim_lo) | (phys > self._lim_hi)
+        viol = limit_mask(phys, self._lim_lo, self._lim_hi)
         viol = np.logical_or.reduce(viol, axis=2) if _cnz(viol) else None  # None: no limit broken
         aw = np.abs(w)
         dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrands

@@ -61,11 +61,6 @@ def pair_zone(sep_i: np.ndarray, sep_j: np.ndarray) -> np.ndarray:
     return np.maximum(sep_i, sep_j)
 
 
-def dense_relative(pos: np.ndarray) -> np.ndarray:
-    """(..., N, N, 3) relative positions ``rel[..., i, j] = q_j - q_i`` from (..., N, 3)."""
-    return pos[..., None, :, :] - pos[..., :, None, :]
-
-
 def horizontal_cpa(dx, dy, dvx, dvy, dv2_floor: float):
     """Horizontal closest point of approach of pairs (BlueSky StateBased).
 
