@@ -500,6 +500,9 @@ class MVPPolicy:
         self._env_scenario = None
         self._env_steps = 0
         self._step_time: float | None = None
+        #: (B, N, 3) the resolution velocity change ``dv`` of the last ``controls`` call
+        #: (after ``dv_scale``; 0 for aircraft without a conflict pair), None before one.
+        self.last_dv: np.ndarray | None = None
 
     # ------------------------------------------------------------------ batched core
     def reset_memory(self) -> None:
@@ -578,6 +581,7 @@ class MVPPolicy:
                 raise ValueError(f"dv_scale must be finite factors >= 0 of shape ({b}, {n}), got "
                                  f"{getattr(f, 'shape', None)}")
             dv = dv * f.reshape(bn, 1)
+        self.last_dv = dv.reshape(b, n, 3)  # the resolution velocity change of this call (replay overlay)
         conf_copy = np.zeros(b, dtype=bool)
         conf_copy[copy_of[gi]] = True
         upd = conf_copy[copy_of] & active

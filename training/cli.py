@@ -9,6 +9,7 @@
     nfair curves RUN_DIR [--out PNG]
     nfair scenarios
     nfair export-bluesky SCENARIO [--seed S] [--n-aircraft N] [--scenario-options JSON] --out FILE.scn
+    nfair replay --policy P --scenario NAME [--n-aircraft N] [--scenario-options JSON] --seed K --out replay.html
 """
 
 from __future__ import annotations
@@ -132,6 +133,19 @@ def cmd_export_bluesky(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import record_replay
+
+    env_kwargs = {"substeps": args.substeps} if args.substeps is not None else {}
+    html = {"frame_budget": args.frame_budget} if args.frame_budget is not None else {}
+    res = record_replay(args.policy, args.scenario, args.seed, args.html, _scenario_options(args), env_kwargs, **html)
+    m = res["metrics"]
+    print(f"wrote {res['path']} ({res['bytes'] / 1e6:.2f} MB, {res['rows']} rows"
+          f"{', overlay: ' + res['overlay'] if res['overlay'] else ''}): LoS {m['los_count']}, "
+          f"collisions {m['collisions']}, arrival {m['arrival_rate']:.2f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
     p.add_argument("--debug", action="store_true", help="show tracebacks for user errors too")
@@ -204,6 +218,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write AREA NFAIRWS (BlueSky deletes leavers; crashes BlueSky 1.1.1 at its first step)")
     b.add_argument("--out", required=True, help="the .scn file to write")
     b.set_defaults(func=cmd_export_bluesky)
+
+    rp = sub.add_parser("replay", help="fly one seeded episode and write it as a self-contained HTML replay")
+    rp.add_argument("--policy", required=True, help="a registered policy (nfair evaluate's names) or a saved model.zip")
+    rp.add_argument("--scenario", default="paper5", help="registered scenario name or a scenario .json file")
+    rp.add_argument("--n-aircraft", type=int_at_least(1), default=None, help="for circle/random families")
+    rp.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"density": 20}\'')
+    rp.add_argument("--seed", type=int_at_least(0, MAX_SEED), default=0, help="the episode seed (default 0)")
+    rp.add_argument("--substeps", type=int_at_least(1), default=None, help="integration substeps per env step")
+    rp.add_argument("--frame-budget", type=int_at_least(1), default=None,
+                    help="aircraft-frames kept in the page (default 1000000; fewer: a smaller file)")
+    # dest "html": --out is a file here, not the output directory the other commands check
+    rp.add_argument("--out", dest="html", required=True, help="the .html file to write")
+    rp.set_defaults(func=cmd_replay)
 
     sc = sub.add_parser("scenarios", help="list registered scenarios")
     sc.set_defaults(func=cmd_scenarios)
