@@ -11,13 +11,16 @@ flights (-1 between them for 0-300 s), each a straight line across a 200 NM circ
 Prints: rows x slots, frames kept and the stride, the time to build the data (LoS at every
 row, conflicts at every kept frame, encoding) and the file size. With Debian's Chromium and
 ChromeDriver and selenium installed it also loads the page headless (``--disable-gpu``:
-software canvas) and prints the load time, the ms per draw (``nfairReplay.benchmark``) and
-the frame rate of playing it (``nfairReplay.measureFps``, 5 s).
+software canvas) and prints the load time (navigation to decoded data), the ms per draw over
+100 draws spread over the episode (``nfairReplay.benchmark``, after 30 warm-up draws) and the
+frame rate of playing it (``nfairReplay.measureFps``, 5 s; requestAnimationFrame caps it at
+the display rate, 60 Hz). Timings vary with the machine's load: the load average is printed.
 
 Usage::
 
     python benchmarks/bench_replay.py                  # 500 slots x 7200 s
     python benchmarks/bench_replay.py --slots 100 --seconds 1800 --no-browser
+    python benchmarks/bench_replay.py --html replay.html   # time an nfair replay page
 """
 
 from __future__ import annotations
@@ -93,7 +96,7 @@ def _scenario(n: int) -> SimpleNamespace:
                            lookahead=300.0, workspace=ws, units="si", goal_pos=np.zeros((n, 3)), aircraft_type=None)
 
 
-def _browser(path: Path) -> dict | None:
+def _browser(path: Path, extra: tuple[str, ...] = ()) -> dict | None:
     chrome, driver = "/usr/bin/chromium", "/usr/bin/chromedriver"
     if not (os.path.exists(chrome) and os.path.exists(driver)):
         return None
@@ -108,7 +111,7 @@ def _browser(path: Path) -> dict | None:
     profile = tempfile.mkdtemp(prefix="nfair-chromium-")
     for a in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
               "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--window-size=1400,900", f"--user-data-dir={profile}"):
+              "--window-size=1400,900", f"--user-data-dir={profile}", *extra):
         o.add_argument(a)
     d = webdriver.Chrome(service=Service(driver), options=o)
     try:
@@ -120,9 +123,10 @@ def _browser(path: Path) -> dict | None:
         err = d.execute_script("return window.nfairReplay.error")
         if err:
             raise RuntimeError(err)
+        d.execute_script("window.nfairReplay.benchmark(30)")  # warm-up (JIT)
         ms = d.execute_script("return window.nfairReplay.benchmark(100)")
         fps = d.execute_async_script("var done = arguments[0]; window.nfairReplay.measureFps(5).then(done);")
-        shot = path.with_suffix(".png")
+        shot = path.with_suffix(".png" if not extra else ".sw.png")
         d.execute_script("window.nfairReplay.setFrame(Math.floor(window.nfairReplay.meta.n_frames / 2))")
         d.save_screenshot(str(shot))
         return {"load_s": load, "ms_per_draw": ms, "fps": fps, "screenshot": str(shot)}
@@ -138,7 +142,11 @@ def main() -> None:
     ap.add_argument("--frame-budget", type=int, default=None)
     ap.add_argument("--out", default="out/bench_replay.html")
     ap.add_argument("--no-browser", action="store_true")
+    ap.add_argument("--html", default=None, help="time this existing replay page instead (no synthetic traffic)")
     args = ap.parse_args()
+    if args.html:
+        _print_browser(Path(args.html))
+        return
     from nfair_env.replay import DEFAULT_FRAME_BUDGET, replay_data, build_html
     from nfair_env.fileio import write_text_atomic
 
@@ -157,15 +165,28 @@ def main() -> None:
     print(f"| {m['n_rows']} x {m['n_slots']} | {flying.mean():.0f} / {flying.max()} | {m['n_flights']} | "
           f"{m['n_frames']} ({m['stride']}) | {m['stats']['los_pair_rows']} | {build:.1f} | "
           f"{path.stat().st_size / 1e6:.2f} |")
-    print(f"(synthetic traffic generated in {gen:.1f} s; wrote {path})")
+    print(f"(synthetic traffic generated in {gen:.1f} s; wrote {path}; load average {os.getloadavg()[0]:.1f} "
+          f"on {os.cpu_count()} CPUs)")
     if not args.no_browser:
-        b = _browser(path)
+        _print_browser(path)
+
+
+def _print_browser(path: Path) -> None:
+    rows = []
+    for extra in ((), ("--disable-accelerated-2d-canvas",)):  # the test flags; and a plain software canvas
+        b = _browser(path, extra)
         if b is None:
             print("no /usr/bin/chromium + /usr/bin/chromedriver + selenium: browser timings skipped")
-        else:
-            print("\n| page load s | ms per draw | frame rate playing (fps) |\n|---|---|---|")
-            print(f"| {b['load_s']:.2f} | {b['ms_per_draw']:.1f} | {b['fps']:.1f} |")
-            print(f"(Chromium headless, --disable-gpu, 1400x900; screenshot {b['screenshot']})")
+            return
+        rows.append((extra, b))
+    print("\n| Chromium flags | page load s | ms per draw (median / mean / min) | frame rate playing (fps) |")
+    print("|---|---|---|---|")
+    for extra, b in rows:
+        ms = b["ms_per_draw"]
+        print(f"| --headless --disable-gpu {' '.join(extra)} | {b['load_s']:.2f} | {ms['median']:.1f} / "
+              f"{ms['mean']:.1f} / {ms['min']:.1f} | {b['fps']:.1f} |")
+    print(f"({path}; 1400x900; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; "
+          f"screenshot {rows[0][1]['screenshot']})")
 
 
 if __name__ == "__main__":

@@ -89,3 +89,12 @@ def env(**kwargs: Any):
 
 __all__ = ["EnvConfig", "NfairParallelEnv", "NfairVectorEnv", "Scenario", "Simulator", "env", "list_scenarios",
            "load_scenario", "make_scenario", "parallel_env", "raw_env", "vector_env", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    """Lazy submodules: ``nfair_env.replay`` works after a plain ``import nfair_env``."""
+    if name == "replay":
+        import importlib
+
+        return importlib.import_module(".replay", __name__)
+    raise AttributeError(f"module 'nfair_env' has no attribute {name!r}")

@@ -14,7 +14,7 @@ JS API (``window.nfairReplay``, for tests and scripting; lengths in the scenario
 * ``lastDraw``: what the last draw put on the top view: ``{t, frame, los: [{i, j, x1, y1,
   x2, y2, color}], los_recent, conflicts, aircraft}`` (CSS pixels).
 * ``pixel(x, y)``: [r, g, b, a] of the top view at CSS pixel (x, y).
-* ``benchmark(n)``: ms per draw over n draws at successive times; ``measureFps(s)``:
+* ``benchmark(n)``: ``{mean, median, min}`` ms per draw (rasterised) over n draws spread over the episode; ``measureFps(s)``:
   a Promise of the frame rate over s seconds of playing.
 """
 
@@ -106,7 +106,7 @@ var opt = { trails: true, zones: true, labels: true, vectors: true, overlay: tru
 var view = { cx: 0, cy: 0, scale: 1 };
 var COL = { bg: '#06121a', grid: '#12303d', text: '#b9d6df', dim: '#6f93a0', ac: '#3ee07c', los: '#ff3b30',
             conf: '#ffb000', ov: '#ff4fd8', sel: '#ffffff', zone: 'rgba(80,170,140,0.55)', trail: 'rgba(62,224,124,0.18)',
-            dot: 'rgba(62,224,124,0.75)',
+            dot: 'rgba(62,224,124,0.75)', confLine: 'rgba(255,176,0,0.75)',
             ws: '#1d4a5c' };
 var topC = document.getElementById('top'), sideC = document.getElementById('side');
 var topX = topC.getContext('2d'), sideX = sideC.getContext('2d');
@@ -246,10 +246,10 @@ function niceLength(target) {
 }
 
 // ---------------------------------------------------------------- drawing
-function trailPath(ctx, s, S, toX, toY, dots) {
+function trailPath(ctx, s, S, toX, toY, dots, maxDots) {
   var k = S.k, f = flightOf(s, k), t0 = T - trailSeconds, m = 0;
   ctx.moveTo(toX(S.x[s]), toY(S.y[s]));
-  for (var q = k - (k % trailStep); q >= 0 && m < 60; q -= trailStep, m++) {
+  for (var q = k - (k % trailStep); q >= 0 && m < maxDots; q -= trailStep, m++) {
     var i = s * F + q;
     if (A.x[i] === NOT_FLYING || flightOf(s, q) !== f || times[q] < t0) break;
     var px = toX(Q.cx + A.x[i] * Q.xy), py = toY(Q.cy + A.y[i] * Q.xy);
@@ -285,17 +285,24 @@ function drawTop(S) {
   var s, drawn = { t: T, frame: S.k, los: [], los_recent: [], conflicts: [], aircraft: 0 };
   // trails
   if (opt.trails) {
-    var dots = [];
+    // history dots (~12 per aircraft; 6 above 150 aircraft) on a faint line (up to 150 aircraft)
+    var dots = [], nv = 0;
+    for (s = 0; s < N; s++) nv += S.vis[s];
+    var many = nv > 150, maxDots = many ? 6 : 12;
     c.strokeStyle = COL.trail; c.lineWidth = 1.2; c.beginPath();
-    for (s = 0; s < N; s++) if (S.vis[s]) trailPath(c, s, S, sx, sy, dots);
-    c.stroke();
-    c.fillStyle = COL.dot;
-    for (var d = 0; d < dots.length; d += 2) c.fillRect(dots[d] - 1, dots[d + 1] - 1, 2, 2);
+    for (s = 0; s < N; s++) if (S.vis[s]) trailPath(c, s, S, sx, sy, dots, maxDots);
+    if (!many) c.stroke();
+    c.fillStyle = COL.dot; c.beginPath();   // one path: each canvas call costs more than its pixels
+    for (var d = 0; d < dots.length; d += 2) c.rect(Math.round(dots[d]) - 1, Math.round(dots[d + 1]) - 1, 2, 2);  // pixel-aligned: no antialiasing
+    c.fill();
   }
   // protected zones
   if (opt.zones) {
     var groups = [[], [], [], []];
-    for (s = 0; s < N; s++) if (S.vis[s]) groups[S.status[s]].push(s);
+    var crowd = 0;
+    for (s = 0; s < N; s++) crowd += S.vis[s];
+    crowd = crowd > 150;   // above 150 aircraft only the zones in conflict or LoS are drawn
+    for (s = 0; s < N; s++) if (S.vis[s] && !(crowd && !S.status[s])) groups[S.status[s]].push(s);
     var styles = [COL.zone, COL.conf, COL.los, COL.los];
     for (var g = 0; g < 4; g++) {
       if (!groups[g].length) continue;
@@ -322,7 +329,7 @@ function drawTop(S) {
     });
     c.stroke(); c.setLineDash([]);
   }
-  pairLines(S.conf, COL.conf, 1.2, [5, 4], drawn.conflicts);
+  pairLines(S.conf, COL.confLine, 1.2, [], drawn.conflicts);   // solid: dashes are slow to rasterise
   pairLines(S.losRecent, COL.los, 1.5, [3, 3], drawn.los_recent);
   pairLines(S.los, COL.los, 2.5, [], drawn.los);
   // speed vectors and overlay
@@ -350,17 +357,19 @@ function drawTop(S) {
     }
   }
   // aircraft
-  var fills = [COL.ac, COL.conf, COL.los, COL.los];
-  for (s = 0; s < N; s++) if (S.vis[s]) {
-    drawn.aircraft++;
-    var x = sx(S.x[s]), y = sy(S.y[s]), h = S.h[s], ch = Math.cos(h), sh = Math.sin(h);
-    c.fillStyle = s === selected ? COL.sel : fills[S.status[s]];
-    c.beginPath();
-    c.moveTo(x + 8 * ch, y - 8 * sh);
-    c.lineTo(x - 5 * ch - 4.5 * sh, y + 5 * sh - 4.5 * ch);
-    c.lineTo(x - 2.5 * ch, y + 2.5 * sh);
-    c.lineTo(x - 5 * ch + 4.5 * sh, y + 5 * sh + 4.5 * ch);
-    c.closePath(); c.fill();
+  var fills = [COL.ac, COL.conf, COL.los, COL.los, COL.sel];
+  for (var g2 = 0; g2 < 5; g2++) {   // one path per colour
+    c.fillStyle = fills[g2]; c.beginPath();
+    for (s = 0; s < N; s++) if (S.vis[s] && (s === selected ? 4 : S.status[s]) === g2) {
+      drawn.aircraft++;
+      var x = sx(S.x[s]), y = sy(S.y[s]), h = S.h[s], ch = Math.cos(h), sh = Math.sin(h);
+      c.moveTo(x + 8 * ch, y - 8 * sh);
+      c.lineTo(x - 5 * ch - 4.5 * sh, y + 5 * sh - 4.5 * ch);
+      c.lineTo(x - 2.5 * ch, y + 2.5 * sh);
+      c.lineTo(x - 5 * ch + 4.5 * sh, y + 5 * sh + 4.5 * ch);
+      c.closePath();
+    }
+    c.fill();
   }
   // labels
   var nVis = drawn.aircraft;
@@ -395,23 +404,25 @@ function drawSide(S) {
   c.fillStyle = COL.bg; c.fillRect(0, 0, SW, SH);
   c.strokeStyle = COL.grid; c.fillStyle = COL.dim; c.lineWidth = 1; c.font = '10px system-ui, sans-serif';
   c.textBaseline = 'middle';
-  var step = niceStep((zhi - zlo) / 5, U.si ? 10 * U.alt : 0);
+  var step = niceStep(Math.max((zhi - zlo) / 4, 22 * (zhi - zlo) / (SH - 30)), U.si ? 10 * U.alt : 0);   // >= 22 px apart
   var nl = 0;
   for (var z = Math.ceil(zlo / step) * step; z <= zhi && nl < 40; z += step, nl++) {
     var y = ssy(z); c.beginPath(); c.moveTo(0, y); c.lineTo(SW, y); c.stroke();
     c.fillText(fmtAlt(z), 4, y - 6);
   }
   var zs = (SH - 30) / (zhi - zlo), xs = view.scale * (SW / W);
-  var strokes = ['rgba(80,170,140,0.45)', COL.conf, COL.los, COL.los], fills = [COL.ac, COL.conf, COL.los, COL.los];
-  for (s = 0; s < N; s++) if (S.vis[s]) {
-    var x = ssx(S.x[s]), y0 = ssy(S.z[s]);
-    if (opt.zones) {
-      var hw = meta.sep_h[s] * xs, hh = meta.sep_v[s] * zs;
-      c.strokeStyle = strokes[S.status[s]]; c.lineWidth = S.status[s] ? 1.2 : 0.7;
-      c.strokeRect(x - hw, y0 - hh, 2 * hw, 2 * hh);
+  var strokes = ['rgba(80,170,140,0.45)', COL.conf, COL.los, COL.los], fills = [COL.ac, COL.conf, COL.los, COL.los, COL.sel];
+  for (var g = 0; g < 5; g++) {   // one path per colour
+    var zp = new Path2D(), pp = new Path2D(), any = false;
+    for (s = 0; s < N; s++) if (S.vis[s] && (s === selected ? 4 : S.status[s]) === g) {
+      any = true;
+      var x = ssx(S.x[s]), y0 = ssy(S.z[s]), hw = meta.sep_h[s] * xs, hh = meta.sep_v[s] * zs;
+      zp.rect(x - hw, y0 - hh, 2 * hw, 2 * hh);
+      pp.rect(x - 2.5, y0 - 2.5, 5, 5);
     }
-    c.fillStyle = s === selected ? COL.sel : fills[S.status[s]];
-    c.fillRect(x - 2.5, y0 - 2.5, 5, 5);
+    if (!any) continue;
+    if (opt.zones) { c.strokeStyle = g === 4 ? COL.sel : strokes[g]; c.lineWidth = g ? 1.2 : 0.7; c.stroke(zp); }
+    c.fillStyle = fills[g]; c.fill(pp);
   }
   c.strokeStyle = COL.los; c.lineWidth = 2;
   c.beginPath();
@@ -573,11 +584,15 @@ api.state = function (t) {
 };
 api.pixel = function (x, y) { return Array.from(topX.getImageData(Math.round(x * dpr), Math.round(y * dpr), 1, 1).data); };
 api.benchmark = function (n) {
-  var keep = T, t0 = performance.now(), t = times[0], dt = (times[F - 1] - times[0]) / Math.max(1, n);
-  for (var i = 0; i < n; i++) { T = t + i * dt; draw(); }
-  var ms = (performance.now() - t0) / n;
+  var keep = T, t = times[0], dt = (times[F - 1] - times[0]) / Math.max(1, n), ms = [];
+  for (var i = 0; i < n; i++) {
+    T = t + i * dt; var t0 = performance.now(); draw();
+    topX.getImageData(0, 0, 1, 1); sideX.getImageData(0, 0, 1, 1);   // the canvas rasterises lazily: flush it
+    ms.push(performance.now() - t0);
+  }
   T = keep; draw();
-  return ms;
+  ms.sort(function (a, b) { return a - b; });
+  return { mean: ms.reduce(function (a, b) { return a + b; }, 0) / n, median: ms[n >> 1], min: ms[0] };
 };
 api.measureFps = function (seconds) {
   return new Promise(function (resolve) {
