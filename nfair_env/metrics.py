@@ -72,14 +72,20 @@ class EpisodeMetrics:
     #: mean over all aircraft of path_efficiency, a non-arrived aircraft counting 0 (so arrival
     #: and straightness cannot be traded unseen; = mean_path_efficiency * arrival_rate)
     system_path_efficiency: float | None = field(default=None)
+    #: timed traffic (flows) only: the flow metrics and per-flight records
+    #: (:meth:`nfair_env.sim.flights.FlightLog.summary`); None otherwise
+    flow: dict | None = field(default=None)
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict."""
-        return asdict(self)
+        out = asdict(self)
+        if out["flow"] is None:  # untimed traffic: the record as before flows existed
+            del out["flow"]
+        return out
 
     def summary(self) -> dict[str, float | int | None]:
         """The scalar fields only (what tables and scoreboards show)."""
-        return {k: v for k, v in self.to_dict().items() if not isinstance(v, list)}
+        return {k: v for k, v in self.to_dict().items() if k != "flow" and not isinstance(v, list)}
 
 
 class MetricsAccumulator:

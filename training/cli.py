@@ -53,8 +53,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise ValueError("--max-episodes applies to --suite only (use --episodes)")
         res = evaluate(args.policy, args.scenario or "paper5", 10 if args.episodes is None else args.episodes,
                        0 if args.seed is None else args.seed, args.out, _scenario_options(args), env_kwargs,
-                       mode=args.mode)
+                       mode=args.mode, dep=not args.no_dep)
     print(format_table([res]))
+    if "los_per_flight_hour" in res["summary"]:
+        from .evaluate import FLOW_TABLE_METRICS
+
+        print("\nflow metrics (mean ± 95% CI over episodes):")
+        print(format_table([res], FLOW_TABLE_METRICS))
     extra = {k: v for k, v in res["summary"].items() if k.startswith("policy.")}
     if extra:
         print("\npolicy diagnostics (mean ± 95% CI per episode):")
@@ -156,6 +161,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", default=None, help="directory for results.json")
     e.add_argument("--mode", default="auto", choices=["auto", "batched", "sequential"],
                    help="auto: batched policies fly all seeds of a scenario as one batch, others one env per seed")
+    e.add_argument("--no-dep", action="store_true",
+                   help="flow traffic: skip the extra run without resolution that gives the domino effect (dep)")
     e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("reproduce", help="reproduce the seed paper's section VI (figures + claims table)")

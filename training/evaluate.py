@@ -50,6 +50,23 @@ TABLE_METRICS: list[tuple[str, str]] = [
 ]
 
 
+#: The flow metrics (continuous traffic) shown in tables: per flight hour, IPR, DEP, extra distance.
+FLOW_TABLE_METRICS: list[tuple[str, str]] = [
+    ("flights", "flights"),
+    ("flight_hours", "flight h"),
+    ("mean_density", "density"),
+    ("conflicts_per_flight_hour", "conflicts/h"),
+    ("los_per_flight_hour", "LoS/h"),
+    ("nmac_per_flight_hour", "NMAC/h"),
+    ("ipr", "IPR"),
+    ("dep", "DEP"),
+    ("mean_extra_distance", "extra dist %"),
+    ("mean_extra_time", "extra time %"),
+    ("arrival_share", "arrival"),
+    ("spawn_delays", "spawn delays"),
+]
+
+
 def make_policy(spec: str):
     """A policy from a registered name (:data:`baselines.registry.REFERENCE_NAMES`: "nf",
     "nf-forward", "nf-aircraft", "nf-aircraft-atc", "nf-aircraft-d10", "direct", "mvp", "mvp-3d") or a
@@ -91,15 +108,35 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     policy.reset(env)
     while env.agents:
         env.step(policy.act(env))
-    out: dict[str, Any] = {"seed": int(seed), "metrics": env.episode_metrics().to_dict()}
+    out: dict[str, Any] = {"seed": int(seed), "metrics": flat_metrics(env.episode_metrics())}
     stats = getattr(policy, "stats", None)
     if stats is not None and hasattr(stats, "as_dict"):
         d = stats.as_dict()
         d.update({f"{k}_rate": v for k, v in stats.rates().items()} if hasattr(stats, "rates") else {})
         out["policy_stats"] = d
     out["wall_s"] = time.perf_counter() - t0
-    _add_derived(out["metrics"])
     return out
+
+
+def flat_metrics(em: Any) -> dict[str, Any]:
+    """An episode's metrics dict for ``results.json``: the EpisodeMetrics fields, the derived
+    table scalars and, for timed traffic (flows), the flow metrics at the top level
+    (``flights``, ``los_per_flight_hour``, ``ipr``, ..., ``flights_list``, ``flight_records``)."""
+    m = em.to_dict()
+    flow = m.pop("flow", None)
+    _add_derived(m)
+    if flow:
+        m.update(flow)
+    return m
+
+
+def add_dep(episodes: list[dict[str, Any]], reference: list[dict[str, Any]]) -> None:
+    """Set each episode's ``dep`` = conflicts / conflicts of the same seed without resolution - 1
+    (the domino effect parameter; None where the unresolved traffic had no conflict)."""
+    by_seed = {e["seed"]: e["metrics"].get("conflicts") for e in reference}
+    for e in episodes:
+        c, c0 = e["metrics"].get("conflicts"), by_seed.get(e["seed"])
+        e["metrics"]["dep"] = (c / c0 - 1.0) if c is not None and c0 else None
 
 
 def _add_derived(m: dict[str, Any]) -> None:
@@ -199,8 +236,7 @@ def run_batch(
     wall = time.perf_counter() - t0
     eps = []
     for b, s in enumerate(seeds):
-        m = sim.last_episode_metrics[b].to_dict()
-        _add_derived(m)
+        m = flat_metrics(sim.last_episode_metrics[b])
         eps.append({"seed": s, "metrics": m, "wall_s": wall / len(seeds)})
     batch: dict[str, Any] = {"seeds": seeds, "steps": steps, "wall_s": wall}
     stats = getattr(policy, "stats", None)
@@ -329,10 +365,13 @@ def evaluate(
     env_kwargs: dict[str, Any] | None = None,
     progress: bool = True,
     mode: str = "auto",
+    dep: bool = True,
 ) -> dict[str, Any]:
     """Run ``episodes`` seeded episodes (seeds seed, seed+1, ...) and summarise them.
 
     ``mode``: :func:`evaluate_seeds`'s (batched policies run as one batch by default).
+    ``dep``: on flow traffic, also fly the same demand with ``direct`` and record each
+    episode's ``dep`` (:func:`add_dep`; 0 for ``direct`` itself).
     Writes ``out_dir/results.json`` atomically (per-episode metrics, summary) if given.
     """
     from nfair_env.validation import require_int
@@ -352,6 +391,13 @@ def evaluate(
     finally:
         if bar is not None:
             bar.close()
+    if dep and eps and "conflicts" in eps[0]["metrics"]:  # flow traffic: the same demand without resolution
+        if policy_spec == "direct":
+            add_dep(eps, eps)
+        else:
+            ref, _ = evaluate_seeds("direct", scenario, list(range(seed, seed + episodes)), scenario_options,
+                                    env_kwargs)
+            add_dep(eps, ref)
     result = {
         "policy": policy_spec,
         "scenario": scenario,

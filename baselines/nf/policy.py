@@ -190,14 +190,15 @@ class NFPolicy:
         self.stats = NFStats(per_aircraft_phi_rise=np.zeros((b, n), np.int64),
                              per_aircraft_reversing=np.zeros((b, n), np.int64))
 
-    def _setup_copy(self, b: int, sc: Scenario, sensing_radius: float) -> None:
-        """Frame and frame-scaled limits of copy ``b`` from its scenario."""
+    def _setup_copy(self, b: int, sc: Scenario, sensing_radius: float, sb: ScenarioBatch) -> None:
+        """Frame and frame-scaled limits of copy ``b`` from its scenario (the frame) and the
+        batch's slot rows (the limits and zones: a timed scenario's slots hold its flights)."""
         frame = NFFrame.from_scenario(sc, kappa=self.base_params.kappa)
-        lim = sc.limits
+        lim = sb.limits.row(b)
         mode = self.radius_mode
         if mode == "auto":
             mode = "collision" if sc.units == "normalised" else "separation"
-        r = lim.radius if mode == "collision" else np.maximum(lim.radius, 0.5 * sc.sep_h)
+        r = lim.radius if mode == "collision" else np.maximum(lim.radius, 0.5 * sb.sep_h[b])
         self.frames.set_copy(b, frame)
         self._radii[b] = frame.length_to(r)
         self._ud[b] = frame.speed_to(lim.u_desired)
@@ -221,7 +222,7 @@ class NFPolicy:
         changed = np.flatnonzero(sb.scenario_id != self._sid)
         if changed.size:
             for b in changed:  # only copies that just got a new scenario (reset / autoreset)
-                self._setup_copy(int(b), sb.scenarios[b], float(sb.sensing_radius[b]))
+                self._setup_copy(int(b), sb.scenarios[b], float(sb.sensing_radius[b]), sb)
             self.frames.finish()
             self._sid = sb.scenario_id.copy()
             self._prev_phi[changed] = np.nan

@@ -224,6 +224,43 @@ class AircraftLimits:
 
 
 @dataclass(frozen=True)
+class FlowSpec:
+    """How a continuous-traffic (flow) scenario is scored: the field's logging area and warm-up.
+
+    Pair events (conflict, LoS, NMAC onsets) and flight hours count from ``warmup`` on and
+    inside the horizontal disc of ``logging_radius`` about ``center`` (a pair event counts
+    where the midpoint of the pair lies inside it; a flight hour counts the time an aircraft
+    flies inside it). ``density`` and ``entry_rate`` record what the demand was built for.
+
+    Attributes:
+        warmup: time units (s) before which nothing is counted, >= 0.
+        logging_radius: length units (m), > 0.
+        center: (2,) horizontal centre of the logging area, length units.
+        density: target instantaneous density, aircraft per 10,000 NM^2 (a record), or None.
+        entry_rate: mean entries per hour of the demand (a record), or None.
+        layout: how the tracks were drawn (a record), e.g. "isotropic".
+    """
+
+    warmup: float = 0.0
+    logging_radius: float = 1.0
+    center: tuple[float, float] = (0.0, 0.0)
+    density: float | None = None
+    entry_rate: float | None = None
+    layout: str = "custom"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "warmup", require_real("flow.warmup", self.warmup, min_value=0.0))
+        object.__setattr__(self, "logging_radius", require_positive("flow.logging_radius", self.logging_radius))
+        c = require_array("flow.center", self.center, (2,), broadcast=False)
+        object.__setattr__(self, "center", (float(c[0]), float(c[1])))
+        for k in ("density", "entry_rate"):
+            v = getattr(self, k)
+            if v is not None:
+                object.__setattr__(self, k, require_positive(f"flow.{k}", v))
+        object.__setattr__(self, "layout", require_str("flow.layout", self.layout, max_len=100))
+
+
+@dataclass(frozen=True)
 class Scenario:
     """One episode's traffic.
 
@@ -248,6 +285,16 @@ class Scenario:
             ICAO type designators (upper case) or None per aircraft. A record of what the
             limits were derived from (:mod:`nfair_env.aircraft`, done by the builder); the
             limits themselves are in ``limits``.
+        start_time: None (every aircraft flies from t = 0), or (N,) scheduled entry times
+            (time units, >= 0): aircraft i enters at ``start_time[i]``, or later if its entry
+            point is then inside another aircraft's protected zone (a counted spawn delay).
+            Such a scenario is *timed*: its aircraft are flights, flown in ``slots``
+            simulator slots, each slot reused once its flight has ended.
+        slots: None (one slot per aircraft), or the number of simultaneous slots of a timed
+            scenario (>= 1; a simulator's copies share it, so a family fixes it from its options,
+            not from the draw); a due flight with no free slot waits (counted).
+        flow: a :class:`FlowSpec` (the logging area and warm-up of continuous traffic), or
+            None. Needs ``start_time``.
     """
 
     name: str
@@ -269,6 +316,9 @@ class Scenario:
     units: str = "normalised"
     description: str = ""
     aircraft_type: tuple[str | None, ...] | None = None
+    start_time: np.ndarray | None = None
+    slots: int | None = None
+    flow: FlowSpec | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -306,6 +356,17 @@ class Scenario:
         set_("arrival_heading_tol", require_real("arrival_heading_tol", self.arrival_heading_tol, min_value=0.0,
                                                  min_open=True, max_value=math.pi))
         set_("max_steps", require_int("max_steps", self.max_steps, min_value=1))
+        if self.start_time is not None:
+            set_("start_time", _as_array("start_time", self.start_time, n, min_value=0.0))
+        if self.slots is not None:
+            if self.start_time is None:
+                raise InputError("slots", "slots applies to a timed scenario only (give start_time)")
+            set_("slots", require_int("slots", self.slots, min_value=1, max_value=MAX_AIRCRAFT))
+        if self.flow is not None:
+            if self.start_time is None:
+                raise InputError("flow", "flow applies to a timed scenario only (give start_time)")
+            if not isinstance(self.flow, FlowSpec):
+                raise InputError("flow", f"flow must be a FlowSpec, got {describe(self.flow)}")
         self._check_physics()
 
     def _check_physics(self) -> None:
@@ -359,16 +420,34 @@ class Scenario:
             raise InputError("goal_pos", f"goal_pos: aircraft {k}'s start {what}; a goal must lie farther than "
                                          f"arrival_radius + one substep of flight ({reach[k]:.6g}) from the start, "
                                          "or the aircraft arrives at once")
-        for key, pos, what in (("start_pos", self.start_pos, "start in collision"),
-                               ("goal_pos", self.goal_pos, "have goals closer than r_i + r_j (both cannot arrive)")):
-            hit = first_contact(pos, lim.radius)
+        checks = [("start_pos", self.start_pos, lim.radius, "start in collision"),
+                  ("goal_pos", self.goal_pos, lim.radius, "have goals closer than r_i + r_j (both cannot arrive)")]
+        if self.start_time is not None:
+            # flights enter and leave at different times: only those flying at t = 0 can touch
+            first = np.flatnonzero(self.start_time == 0.0)
+            checks = [("start_pos", self.start_pos[first], lim.radius[first], "start in collision")]
+        for key, pos, radius, what in checks:
+            hit = first_contact(pos, radius)
+            if hit is not None and self.start_time is not None:
+                hit = (int(first[hit[0]]), int(first[hit[1]])) + hit[2:]
             if hit is not None:
                 i, j, d, c = hit
                 raise InputError(key, f"{key}: aircraft {i} and {j} {what} (distance {d:.6g} <= r_i + r_j = {c:.6g})")
 
     @property
     def n_aircraft(self) -> int:
+        """N: aircraft (flights, for a timed scenario)."""
         return int(self.start_pos.shape[0])
+
+    @property
+    def is_timed(self) -> bool:
+        """True when aircraft enter at scheduled times (``start_time`` given)."""
+        return self.start_time is not None
+
+    @property
+    def n_slots(self) -> int:
+        """Simulator slots: ``slots`` of a timed scenario, else N."""
+        return int(self.slots) if self.slots is not None else self.n_aircraft
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable dict, readable back by :func:`scenario_from_dict`."""
@@ -385,9 +464,14 @@ class Scenario:
                     if not math.isfinite(out[f.name][k]):
                         out[f.name].pop(k)
                 out[f.name]["center"] = list(v.center)
-            elif f.name == "aircraft_type":
-                if v is not None:  # omitted when untyped (files reject nulls)
-                    out[f.name] = list(v)
+            elif f.name in ("aircraft_type", "start_time", "slots", "flow"):
+                if v is None:  # omitted when unset (files reject nulls)
+                    continue
+                if isinstance(v, FlowSpec):
+                    out[f.name] = {g.name: getattr(v, g.name) for g in fields(v) if getattr(v, g.name) is not None}
+                    out[f.name]["center"] = list(v.center)
+                else:
+                    out[f.name] = list(v) if f.name == "aircraft_type" else v
             else:
                 out[f.name] = v
         return out

@@ -11,6 +11,9 @@ omega_max, climb_limit, descent_limit, radius: scalars or N-lists; angles in rad
 ``sensing_radius``, ``name``, ``description``, ``aircraft_type`` (an ICAO type for all,
 or an N-list of types / null: limits derived from OpenAP, :mod:`nfair_env.aircraft`; needs
 ``pip install nfair-env[aircraft]``; explicit ``limits`` override the derived ones).
+Timed traffic: ``start_time`` (an N-list of scheduled entry times, >= 0), ``slots``
+(simultaneous aircraft, default N) and ``flow`` ({warmup, logging_radius, center, ...}:
+:class:`~nfair_env.scenarios.base.FlowSpec`).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ from pathlib import Path
 from typing import Any
 
 from ..validation import InputError, describe, json_depth_ok, require_choice, require_mapping
-from .base import UNIT_SYSTEMS, AircraftLimits, Scenario, Workspace
+from .base import UNIT_SYSTEMS, AircraftLimits, FlowSpec, Scenario, Workspace
 from .builder import build_scenario
 
 #: max_steps of a scenario file that gives none.
@@ -31,6 +34,7 @@ DEFAULT_MAX_STEPS = 10000
 _ALLOWED = {f.name for f in fields(Scenario)}
 _WORKSPACE_FIELDS = [f.name for f in fields(Workspace)]
 _LIMIT_FIELDS = [f.name for f in fields(AircraftLimits)]
+_FLOW_FIELDS = [f.name for f in fields(FlowSpec)]
 #: Largest scenario file read (bytes): 10,000 aircraft take about 2 MB.
 MAX_FILE_BYTES = 256 * 2**20
 #: Deepest nesting of JSON containers accepted (a scenario needs 3).
@@ -96,6 +100,9 @@ def _from_dict(data: Any, source: str) -> Scenario:
     limits = d.pop("limits", None)
     if limits is not None:
         limits = require_mapping("limits", limits, allowed_keys=_LIMIT_FIELDS)
+    flow = d.pop("flow", None)
+    if flow is not None:
+        d["flow"] = FlowSpec(**require_mapping("flow", flow, allowed_keys=_FLOW_FIELDS))
     name = d.pop("name", Path(source).stem if source != "scenario" else "custom")
     max_steps = d.pop("max_steps", DEFAULT_MAX_STEPS)
     return build_scenario(name, d.pop("start_pos"), d.pop("goal_pos"), units, workspace, max_steps, limits=limits,

@@ -28,12 +28,12 @@ on B or on the other copies.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
-from gymnasium.utils import seeding
 
 from ..config import EnvConfig
 from ..dynamics import (action_map_tables, advance_on_arc, apply_action_map, arc_chord, limit_mask, limit_tables,
@@ -45,10 +45,20 @@ from ..scenarios import Scenario, make_scenario
 from .kernels import DENSE_MAX_N, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
 from ..surveillance import BroadcastPicture
 from ..validation import require_action_values
+from .flights import FlightLog
+from .rng import make_rng
 from .scratch import Scratch
 from .state import ScenarioBatch, Traffic
 
 AUTORESET_MODES = ("next_step", "same_step", "disabled")
+
+
+class _LimitRows:
+    """Slot rows ``slots`` of copy ``b`` of a :class:`BatchLimits`, duck-typed as AircraftLimits (K,)."""
+
+    def __init__(self, lim: Any, b: int, slots: np.ndarray) -> None:
+        for name in ("u_min", "u_max", "u_desired", "omega_max", "climb_limit", "descent_limit", "radius"):
+            setattr(self, name, getattr(lim, name)[b, slots])
 
 #: ``StepOutput.outcome`` codes of the slots that ended on a step (0: still flying or not ended now).
 OUTCOME_NAMES = {1: "arrived", 2: "collision", 3: "left_workspace", 4: "truncated"}
@@ -155,12 +165,15 @@ class Simulator:
         self.autoreset_mode = autoreset_mode
         self.scenario_spec = scenario
         self.scenario_options = dict(scenario_options or {})
-        template = make_scenario(scenario, seeding.np_random(0)[0], **self.scenario_options)
+        template = make_scenario(scenario, make_rng(0), **self.scenario_options)
         self.template = template
-        self.n_aircraft = n = template.n_aircraft
+        self.n_aircraft = n = template.n_slots
+        #: timed traffic (flights enter at scheduled times into reused slots: flows)
+        self.timed = template.is_timed
+        self.flight_log: FlightLog | None = FlightLog(b, n) if self.timed else None
         self.dense = n <= DENSE_MAX_N
         self.obs_dim = observation_size(self.config.n_neighbours)
-        self.np_random: list[np.random.Generator] = [seeding.np_random(0)[0] for _ in range(b)]
+        self.np_random: list[np.random.Generator] = [make_rng(0) for _ in range(b)]
         self._seeded = np.zeros(b, bool)
         self.scenarios = ScenarioBatch(b, n, template.dt, template.units)
         self.scenarios.hold_time = float(template.dt) * self.config.substeps
@@ -178,7 +191,8 @@ class Simulator:
         self._pending_reset = np.zeros(b, bool)
         self._is_reset = False
         self._record = bool(self.config.record_history)
-        self._hist: list[dict[str, list]] = [{k: [] for k in _HISTORY_KEYS} for _ in range(b)]
+        self._history_keys = _HISTORY_KEYS + (("flight",) if self.timed else ())
+        self._hist: list[dict[str, list]] = [{k: [] for k in self._history_keys} for _ in range(b)]
         # per-copy constants derived from the scenarios (filled by _install)
         self._inv_step = np.ones((b, n))
         self._level_tol = np.zeros((b, n))
@@ -273,7 +287,7 @@ class Simulator:
             raise RuntimeError("the first reset() must reset every copy")
         for b, s in zip(idx.tolist(), _seed_list(seed, idx.size)):
             if s is not None or not self._seeded[b]:
-                self.np_random[b], _ = seeding.np_random(s)
+                self.np_random[b] = make_rng(s)
                 self._seeded[b] = True
                 if self.picture is not None:
                     self.picture.seed_copy(b, s)
@@ -299,23 +313,13 @@ class Simulator:
     def _install(self, b: int, sc: Scenario) -> None:
         """Make ``sc`` copy ``b``'s scenario and derive its constants."""
         cfg = self.config
+        if sc.is_timed != self.timed:
+            raise ValueError(f"every episode of a simulator must be timed or untimed alike; scenario {sc.name!r} "
+                             f"{'is' if sc.is_timed else 'is not'} timed")
         max_steps = self.max_steps_override or math.ceil(sc.max_steps / cfg.substeps)
         self.scenarios.set_copy(b, sc, cfg.sensing_radius, max_steps)
-        lim = sc.limits
-        ud = lim.u_desired
-        sensing = float(self.scenarios.sensing_radius[b])
-        self._inv_step[b] = 1.0 / (ud * sc.dt)
-        # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.action_map_tables)
-        self._act_base[b], self._act_hi[b], self._act_lo[b] = action_map_tables(lim)
-        # the limit test on the applied [u, alpha, omega] (dynamics.limit_tables)
-        self._lim_lo[b], self._lim_hi[b] = limit_tables(lim)
-        # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
-        self._effort_w[b] = 1.0 / (3.0 * np.stack(
-            [lim.u_max - lim.u_min, np.maximum(lim.climb_limit, -lim.descent_limit), lim.omega_max], axis=-1))
+        ud = sc.limits.u_desired
         self._level_tol[b] = 1e-9 * float(np.max(ud))  # |w| below this is level flight
-        self._static_own[b] = np.stack(
-            [lim.u_min / ud, lim.u_max / ud, np.tan(lim.climb_limit), np.tan(lim.descent_limit),
-             lim.omega_max * sensing / ud], axis=-1)
         self._v_scale[b] = float(np.max(sc.sep_h) / np.max(sc.sep_v))
         self._goal_scale[b] = float(sc.workspace.horizontal_radius)
         ws = sc.workspace
@@ -329,10 +333,33 @@ class Simulator:
         sph = self.scenarios.ws_sphere
         self._ws_all_sphere = bool(sph.all())
         self._ws_all_cylinder = bool(not sph.any())
+        if self.timed:
+            self.flight_log.install(b, sc)
+        self._slot_constants(b, np.arange(self.n_aircraft))
+
+    def _slot_constants(self, b: int, slots: np.ndarray) -> None:
+        """Per-slot constants of copy ``b``'s slots ``slots`` from the batch's slot rows."""
+        sb = self.scenarios
+        lim = sb.limits
+        ud = lim.u_desired[b, slots]
+        sensing = float(sb.sensing_radius[b])
+        self._inv_step[b, slots] = 1.0 / (ud * sb.dt)
+        # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.action_map_tables)
+        rows = _LimitRows(lim, b, slots)
+        self._act_base[b, slots], self._act_hi[b, slots], self._act_lo[b, slots] = action_map_tables(rows)
+        # the limit test on the applied [u, alpha, omega] (dynamics.limit_tables)
+        self._lim_lo[b, slots], self._lim_hi[b, slots] = limit_tables(rows)
+        # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
+        self._effort_w[b, slots] = 1.0 / (3.0 * np.stack(
+            [rows.u_max - rows.u_min, np.maximum(rows.climb_limit, -rows.descent_limit), rows.omega_max], axis=-1))
+        self._static_own[b, slots] = np.stack(
+            [rows.u_min / ud, rows.u_max / ud, np.tan(rows.climb_limit), np.tan(rows.descent_limit),
+             rows.omega_max * sensing / ud], axis=-1)
         if self.dense:
-            self._pair_sh[b] = pair_zone(sc.sep_h[:, None], sc.sep_h[None, :])
-            self._pair_sv[b] = pair_zone(sc.sep_v[:, None], sc.sep_v[None, :])
-            self._pair_contact[b] = lim.radius[:, None] + lim.radius[None, :]
+            sh, sv, r = sb.sep_h[b], sb.sep_v[b], lim.radius[b]
+            self._pair_sh[b] = pair_zone(sh[:, None], sh[None, :])
+            self._pair_sv[b] = pair_zone(sv[:, None], sv[None, :])
+            self._pair_contact[b] = r[:, None] + r[None, :]
             zone = np.minimum(self._pair_sh[b], self._pair_sv[b])
             self._contact_in_zone_b[b] = bool(np.all(self._pair_contact[b] <= zone))
             self._contact_in_zone = bool(self._contact_in_zone_b.all())
@@ -356,11 +383,15 @@ class Simulator:
         self.rewards.terms[idx] = 0.0
         self._pending_reset[idx] = False
         self._rel = None
+        if self.timed:
+            tr.active[idx] = False
+            for b in idx.tolist():
+                self._spawn_due(b)
         if self.picture is not None:
             self.picture.start(idx, tr.pos, tr.vel, tr.time)
         if self._record:
             for b in idx.tolist():
-                self._hist[b] = {k: [] for k in _HISTORY_KEYS}
+                self._hist[b] = {k: [] for k in self._history_keys}
                 self._record_row(b)
 
     # ------------------------------------------------------------------ observe
@@ -413,7 +444,11 @@ class Simulator:
         rewards = self.rewards.total()
         rewards *= was_active
         finished: dict[int, EpisodeMetrics] = {}
-        if _cnz(outcome):
+        if self.timed:
+            over = self._timed_step(outcome, stepping)
+            for b in np.flatnonzero(over).tolist():
+                finished[b] = self.last_episode_metrics[b] = self.episode_metrics(b)
+        elif _cnz(outcome):
             over = np.logical_or.reduce(outcome > 0, axis=1) & ~np.logical_or.reduce(self.traffic.active, axis=1)
             for b in np.flatnonzero(over).tolist():  # only the copies that end now
                 finished[b] = self.last_episode_metrics[b] = self.metrics.finish(b)
@@ -661,6 +696,116 @@ class Simulator:
             return in_los_any, collided, n_coll
         return in_los_any, None, None
 
+    # ------------------------------------------------------------------ timed traffic
+    def _timed_step(self, outcome: np.ndarray, stepping: np.ndarray | None) -> np.ndarray:
+        """After a step of timed traffic: record ended flights, count pair events, let due
+        flights enter; returns (B,) the copies whose episode is over (horizon reached, or
+        every flight has entered and ended)."""
+        tr, sb, mt, log = self.traffic, self.scenarios, self.metrics, self.flight_log
+        hold = sb.hold_time
+        step_b = np.ones(self.num_envs, bool) if stepping is None else stepping
+        # the clock runs whether or not an aircraft flies
+        tr.time[step_b] = tr.steps[step_b] * hold
+        mt.time[:] = tr.time
+        ended_b = np.flatnonzero(np.logical_or.reduce(outcome > 0, axis=1))
+        for b in ended_b.tolist():
+            slots = np.flatnonzero(outcome[b] > 0)
+            end_pos = np.where((outcome[b, slots] == ARRIVED)[:, None], mt.arrival_pos[b, slots], tr.pos[b, slots])
+            straight = _norm3(end_pos - mt.start[b, slots])
+            log.ended(b, slots, outcome[b, slots], float(tr.time[b]), mt.path_length[b, slots].copy(), straight)
+        vel = tr.vel
+        horizon = tr.steps >= sb.max_steps
+        for b in np.flatnonzero(step_b).tolist():
+            sc = sb.scenarios[b]
+            act = np.flatnonzero(tr.active[b])
+            log.record_pairs(b, float(tr.time[b]), hold, tr.pos[b], vel[b], act, sb.sep_h[b], sb.sep_v[b],
+                             float(sb.lookahead[b]), sc.flow)
+            if not horizon[b] and (log.next_due[b] <= tr.time[b] or log.copies[b].waiting):
+                self._spawn_due(b)
+        over = step_b & (horizon | np.array([not tr.active[b].any() and not log.copies[b].pending
+                                             for b in range(self.num_envs)]))
+        return over
+
+    def _spawn_due(self, b: int) -> None:
+        """Let copy ``b``'s due flights enter, in order, each into a free slot and only where its
+        entry point is outside every airborne aircraft's protected zone (else it waits)."""
+        tr, sb, log = self.traffic, self.scenarios, self.flight_log
+        t = float(tr.time[b])
+        due = log.due(b, t)
+        if not due:
+            return
+        sc = sb.scenarios[b]
+        clog = log.copies[b]
+        placed_f: list[int] = []
+        placed_s: list[int] = []
+        free = np.flatnonzero(~tr.active[b]).tolist()
+        busy = np.flatnonzero(tr.active[b])
+        pos = tr.pos[b, busy]
+        sh, sv = sb.sep_h[b, busy], sb.sep_v[b, busy]
+        for f in list(due):
+            p = sc.start_pos[f]
+            if busy.size or placed_f:
+                d = pos - p
+                s = normalised_separation(horizontal_distance(d[:, 0], d[:, 1]), d[:, 2],
+                                          pair_zone(sh, sc.sep_h[f]), pair_zone(sv, sc.sep_v[f]))
+                if s.size and float(s.min()) < 1.0:
+                    continue  # its entry is inside a protected zone: it waits
+            if not free:
+                if not clog.capacity_waited[f]:
+                    clog.capacity_waited[f] = True
+                    clog.capacity_waits += 1
+                continue
+            slot = free.pop(0)
+            placed_f.append(f)
+            placed_s.append(slot)
+            due.remove(f)
+            pos = np.vstack([pos, p[None, :]])
+            sh = np.append(sh, sc.sep_h[f])
+            sv = np.append(sv, sc.sep_v[f])
+        if placed_f:
+            self._place(b, np.asarray(placed_s), np.asarray(placed_f), t)
+
+    def _place(self, b: int, slots: np.ndarray, flights: np.ndarray, t: float) -> None:
+        """Put flights ``flights`` (K,) of copy ``b``'s timed scenario into ``slots`` (K,) at time ``t``."""
+        tr, sb, mt = self.traffic, self.scenarios, self.metrics
+        sc = sb.scenarios[b]
+        changed = not (np.array_equal(sb.limits.u_desired[b, slots], sc.limits.u_desired[flights])
+                       and all(np.array_equal(getattr(sb.limits, k)[b, slots], getattr(sc.limits, k)[flights])
+                               for k in ("u_min", "u_max", "omega_max", "climb_limit", "descent_limit", "radius"))
+                       and np.array_equal(sb.sep_h[b, slots], sc.sep_h[flights])
+                       and np.array_equal(sb.sep_v[b, slots], sc.sep_v[flights]))
+        sb.set_slots(b, slots, sc, flights)
+        if changed:
+            self._slot_constants(b, slots)
+            sb.scenario_id[b] += 1  # per-slot limits changed: policies rebuild their copy constants
+        start = sc.start_pos[flights]
+        tr.pos[b, slots] = start
+        tr.heading[b, slots] = wrap_angle(sc.start_heading[flights])
+        tr.u[b, slots] = sc.limits.u_desired[flights]
+        tr.w[b, slots] = 0.0
+        tr.omega[b, slots] = 0.0
+        tr.active[b, slots] = True
+        tr.goal[b, slots] = sc.goal_pos[flights]
+        tr.goal_heading[b, slots] = sc.goal_heading[flights]
+        tr.age[b, slots] = 0
+        self._dist[b, slots] = _norm3(sc.goal_pos[flights] - start)
+        mt.start[b, slots] = start
+        mt.u_desired[b, slots] = sc.limits.u_desired[flights]
+        mt.motion[b, slots] = 0.0
+        mt.arrival_pos[b, slots] = np.nan
+        mt.arrival_time[b, slots] = np.nan
+        for a in (mt.arrived, mt.collided, mt.left):
+            a[b, slots] = False
+        mt.los_prev[b, slots, :] = False
+        mt.los_prev[b, :, slots] = False
+        for f, slot in zip(flights.tolist(), slots.tolist()):
+            self.flight_log.entered(b, f, slot, t, sb.hold_time)
+        self._rel = None
+        if self.picture is not None:
+            m = np.zeros(tr.active.shape, bool)
+            m[b, slots] = True
+            self.picture.spawn(m, tr.pos, tr.vel, tr.time)
+
     def _outside(self) -> np.ndarray:
         """(B, N) bool: aircraft outside their copy's workspace (sphere or cylinder; boundary is inside)."""
         dh = np.abs(self._pxy - self._ws_cxy)
@@ -683,12 +828,15 @@ class Simulator:
         h["w"].append(tr.w[b].copy())
         h["omega"].append(tr.omega[b].copy())
         h["active"].append(tr.active[b].copy())
+        if self.timed:
+            h["flight"].append(np.where(tr.active[b], self.flight_log.slot_flights(b), -1))
 
     def history(self, b: int = 0) -> dict[str, np.ndarray]:
         """Copy ``b``'s recorded trajectory of the current episode (``record_history``).
 
         Keys: t (T,), pos (T, N, 3), heading (T, N), u, w, omega (T, N) (controls applied over
-        the substep ending at t), active (T, N). Row 0 is the initial state.
+        the substep ending at t), active (T, N); for timed traffic also flight (T, N) int64,
+        the flight flying in each slot (-1: empty). Row 0 is the initial state.
         """
         if not self._record:
             raise ValueError("history is only recorded with EnvConfig(record_history=True) or a render mode")
@@ -701,9 +849,18 @@ class Simulator:
 
     # ------------------------------------------------------------------ scoring
     def episode_metrics(self, b: int = 0) -> EpisodeMetrics:
-        """Copy ``b``'s scores of the current episode so far (final once its aircraft have all ended)."""
+        """Copy ``b``'s scores of the current episode so far (final once its aircraft have all ended).
+
+        For timed traffic the per-slot lists describe each slot's last flight, and
+        ``EpisodeMetrics.flow`` holds the per-flight records and the flow metrics
+        (:meth:`nfair_env.sim.flights.FlightLog.summary`).
+        """
         self.require_reset()
-        return self.metrics.finish(int(b))
+        em = self.metrics.finish(int(b))
+        if self.timed:
+            sc = self.scenarios.scenarios[int(b)]
+            em = dataclasses.replace(em, flow=self.flight_log.summary(int(b), sc, int(self.metrics.collisions[b])))
+        return em
 
     def reward_breakdown(self, b: int, slot: int) -> dict[str, float]:
         """Unweighted reward terms of slot ``slot`` of copy ``b`` over the last step."""
@@ -728,6 +885,8 @@ class Simulator:
             (B, N) bool, True where an aircraft was placed.
         """
         self.require_reset()
+        if self.timed:
+            raise ValueError("respawn() does not apply to timed traffic (flows): its flights enter on their schedule")
         m = np.asarray(mask, dtype=bool)
         if m.shape != (self.num_envs, self.n_aircraft):
             raise ValueError(f"mask must have shape ({self.num_envs}, {self.n_aircraft}), got {m.shape}")

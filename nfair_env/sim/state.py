@@ -219,23 +219,30 @@ class ScenarioBatch:
                  max_steps: int | None = None) -> None:
         """Install scenario ``sc`` as copy ``b``'s (in place; bumps ``scenario_id[b]``).
 
+        A timed scenario (``sc.is_timed``) installs its copy-wide fields only; its slots get
+        their flights' rows from :meth:`set_slots` as the flights enter.
+
         Raises:
-            ValueError: ``sc`` has another number of aircraft, dt or unit system than the batch.
+            ValueError: ``sc`` has another number of aircraft (slots), dt or unit system than the batch.
         """
-        if sc.n_aircraft != self.n_aircraft:
-            raise ValueError(f"scenario changed its number of aircraft from {self.n_aircraft} to {sc.n_aircraft}")
+        if sc.n_slots != self.n_aircraft:
+            what = "slots" if sc.is_timed else "aircraft"
+            raise ValueError(f"scenario changed its number of {what} from {self.n_aircraft} to {sc.n_slots}")
         if sc.dt != self.dt:
             raise ValueError(f"every copy must use the same dt: {sc.dt!r} != {self.dt!r}")
         if sc.units != self.units:
             raise ValueError(f"every copy must use the same units: {sc.units!r} != {self.units!r}")
         self.scenarios[b] = sc
-        self.limits.set_copy(b, sc.limits)
-        self.start_pos[b] = sc.start_pos
-        self.goal_pos[b] = sc.goal_pos
-        self.start_heading[b] = sc.start_heading
-        self.goal_heading[b] = sc.goal_heading
-        self.sep_h[b] = sc.sep_h
-        self.sep_v[b] = sc.sep_v
+        if sc.is_timed:  # slots are written as flights enter; start them with the first flight's values
+            self.set_slots(b, np.arange(self.n_aircraft), sc, np.zeros(self.n_aircraft, np.int64))
+        else:
+            self.limits.set_copy(b, sc.limits)
+            self.start_pos[b] = sc.start_pos
+            self.goal_pos[b] = sc.goal_pos
+            self.start_heading[b] = sc.start_heading
+            self.goal_heading[b] = sc.goal_heading
+            self.sep_h[b] = sc.sep_h
+            self.sep_v[b] = sc.sep_v
         self.lookahead[b] = sc.lookahead
         self.target_radius[b] = sc.target_radius
         self.arrival_radius[b] = sc.arrival_radius
@@ -249,3 +256,17 @@ class ScenarioBatch:
         self.ws_z_min[b] = ws.z_min if ws.shape == "cylinder" else -np.inf
         self.ws_z_max[b] = ws.z_max if ws.shape == "cylinder" else np.inf
         self.scenario_id[b] += 1
+
+    def set_slots(self, b: int, slots: np.ndarray, sc: Scenario, flights: np.ndarray) -> None:
+        """Write flights ``flights`` (K,) of timed scenario ``sc`` into slots ``slots`` (K,) of copy ``b``."""
+        lim = sc.limits
+        for name in _LIMIT_FIELDS:
+            getattr(self.limits, name)[b, slots] = getattr(lim, name)[flights]
+        self.limits.tan_climb[b, slots] = lim.tan_climb[flights]
+        self.limits.tan_descent[b, slots] = lim.tan_descent[flights]
+        self.start_pos[b, slots] = sc.start_pos[flights]
+        self.goal_pos[b, slots] = sc.goal_pos[flights]
+        self.start_heading[b, slots] = sc.start_heading[flights]
+        self.goal_heading[b, slots] = sc.goal_heading[flights]
+        self.sep_h[b, slots] = sc.sep_h[flights]
+        self.sep_v[b, slots] = sc.sep_v[flights]
