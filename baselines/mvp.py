@@ -69,6 +69,10 @@ __all__ = [
     "METHODS",
     "HEAD_ON_DCPA_M",
     "BOUNCE_ANGLE",
+    "BOUNDARY_TOL",
+    "asas_altitude",
+    "on_vertical_boundary",
+    "split_level_pairs",
 ]
 
 #: Resolution methods: BlueSky's default horizontal one (``RESO MVP``) and 3D (``RMETHH OFF``).
@@ -81,6 +85,11 @@ BOUNCE_ANGLE = math.radians(30.0)
 _VSACT_FACTOR = 1.2
 #: Relative floor on the times MVP divides by (x lookahead).
 _T_FLOOR_REL = 1e-9
+#: Default relative tolerance of the policy's vertical-boundary test (a level pair with
+#: ``|dz| >= H (1 - BOUNDARY_TOL)`` is separated): FL spacings in metres miss 1000 ft by ~1e-15.
+BOUNDARY_TOL = 1e-9
+#: BlueSky's timesolveV for aircraft without a conflict pair (s): the #660 quirk (compat only).
+_BLUESKY_NO_SOLVE_T = 1e9
 
 
 # ----------------------------------------------------------------------------------------
@@ -320,6 +329,86 @@ def resolve(
 
 
 # ----------------------------------------------------------------------------------------
+# The policy layer's rules (pure functions; BlueSky's resolve math above is untouched)
+# ----------------------------------------------------------------------------------------
+def on_vertical_boundary(dz: np.ndarray, dvs: np.ndarray, hpz: np.ndarray | float, lookahead: np.ndarray | float,
+                         tol: float = BOUNDARY_TOL) -> np.ndarray:
+    """(M,) bool: level pairs sitting on (or outside) the vertical boundary of their zone.
+
+    A pair is level when its relative vertical speed moves it by at most ``tol * H`` over the
+    lookahead (``|dvs| T <= tol H``), and on the boundary when ``|dz| >= H (1 - tol)``. Such a
+    pair is vertically separated, whatever rounding put its altitudes in metres: FL300 - FL290
+    is 304.7999999999993 m < 304.8 m, which exact detection (and BlueSky's, issue #345) reads
+    as a loss of vertical separation that lasts forever, so a conflict whenever the two only
+    cross horizontally.
+
+    Args:
+        dz: (M,) relative altitudes z_j - z_i; dvs: (M,) relative vertical speeds.
+        hpz: the pairs' zone half-heights (no margin), scalar or (M,).
+        lookahead: scalar or (M,) detection lookahead (time units).
+        tol: relative tolerance >= 0 (0: nothing is on the boundary but ``|dz| >= H``).
+    """
+    h = np.asarray(hpz, dtype=np.float64)
+    return (np.abs(dvs) * lookahead <= tol * h) & (np.abs(dz) >= h * (1.0 - tol))
+
+
+def split_level_pairs(pair_dv_z: np.ndarray, dz: np.ndarray, own: np.ndarray, intruder: np.ndarray) -> np.ndarray:
+    """(M,) the vertical MVP component of level pairs, re-signed so the pair splits (#661 fix).
+
+    BlueSky gives both aircraft of a level pair (``v_rel,z == 0``) the same vertical change
+    (``dv_z = i_V / t_V`` for both), so they climb or descend together. Here the magnitude is
+    kept and the sign is ``sign(dz)`` (``dz = z_intruder - z_own``), so the ownship, which
+    applies ``-dv_z / 2``, moves away from the intruder: the upper aircraft climbs, the lower
+    descends; at ``dz == 0`` the aircraft with the higher slot index climbs. Seen from the
+    intruder (``-dz``) the same rule gives it the opposite half, so the pair's aircraft always
+    part. Returns ``sign * |pair_dv_z|`` (pass the pair as not level to the summation).
+
+    Args:
+        pair_dv_z: (M,) BlueSky's ``i_V / t_V`` of the level pairs; dz: (M,) z_j - z_i seen
+            from the ownship; own, intruder: (M,) int slot indices (the tie break).
+    """
+    s = np.where(dz > 0.0, 1.0, np.where(dz < 0.0, -1.0, np.where(own < intruder, 1.0, -1.0)))
+    return s * np.abs(pair_dv_z)
+
+
+def asas_altitude(z: np.ndarray, vs: np.ndarray, t_solve_v: np.ndarray, dv_z: np.ndarray, sel_alt: np.ndarray,
+                  ap_vs: np.ndarray, lookahead: np.ndarray | float, bluesky_compat: bool = False) -> np.ndarray:
+    """(K,) the 3D method's target altitude (BlueSky's ``asasalt``) before the ``swvsact`` hold.
+
+    Default (the #660 fix): an aircraft with a vertical solution (``t_V`` finite and within
+    the lookahead, ``dv_z != 0``) targets ``z + vs |t_V|`` (``|t_V|``: a pair already in LoS has
+    ``tLOS < 0``, which would put the target behind the commanded climb); otherwise its
+    selected altitude if ``vs`` heads there, else it holds ``z``. An aircraft without a
+    conflict pair (``t_V = inf``) is thus never sent beyond its selected altitude.
+
+    ``bluesky_compat=True``: BlueSky 1.1.1's rule, ``t_V = 1e9`` s without a conflict::
+
+        asasalttemp = z + vs t_V
+        alt = asasalttemp where sign(vs - ap_vs sign(sel - z)) in (0, sign(asasalttemp - sel)),
+              else sel
+        alt = asasalttemp where t_V < lookahead and |dv_z| > 0
+
+    so an aircraft under resolution without a current conflict that climbs at the
+    autopilot's rate is sent to ``z + 1e9 vs`` (issue #660).
+
+    Args:
+        z, vs: (K,) altitude and commanded vertical speed ``v_z + dv_z``; t_solve_v: (K,)
+            smallest pair ``t_V`` (inf: no conflict pair); dv_z: (K,) the resolution's change;
+            sel_alt: (K,) the selected (goal) altitude; ap_vs: (K,) the autopilot's vertical
+            speed (the direct guidance's); lookahead: scalar or (K,) (time units).
+    """
+    if bluesky_compat:
+        tv = np.where(np.isfinite(t_solve_v), t_solve_v, _BLUESKY_NO_SOLVE_T)
+        tmp = z + vs * tv
+        signdvs = np.sign(vs - ap_vs * np.sign(sel_alt - z))
+        alt = np.where((signdvs == 0) | (signdvs == np.sign(tmp - sel_alt)), tmp, sel_alt)
+        return np.where((tv < lookahead) & (np.abs(dv_z) > 0.0), tmp, alt)
+    has_v = (t_solve_v < lookahead) & (np.abs(dv_z) > 0.0)
+    towards = np.sign(sel_alt - z) == np.sign(vs)
+    return np.where(has_v, z + vs * np.abs(np.where(has_v, t_solve_v, 0.0)), np.where(towards, sel_alt, z))
+
+
+# ----------------------------------------------------------------------------------------
 # The policy
 # ----------------------------------------------------------------------------------------
 @dataclass(frozen=True)
@@ -339,6 +428,17 @@ class MVPOptions:
             ``approach``: "line" (default; intercept the final-approach line near the goal, so
             an aircraft released off track near its goal still arrives aligned) or "direct"
             (exactly :class:`~baselines.direct.DirectPolicy`'s law).
+        bluesky_compat: False (default): the policy layer's three fixes (docs/mvp.md):
+            a level pair sitting on the vertical boundary (``|dz| >= H (1 - boundary_tol)``,
+            e.g. FL300 / FL310 in metres, an ulp inside 1000 ft) is no conflict (BlueSky
+            issue #345); an aircraft without a current conflict pair gets no vertical target
+            from a ``1e9`` s solve time, and the solve time of a pair in LoS is ``|tLOS|``
+            (#660); a level pair (``v_rel,z == 0``) splits vertically, the upper aircraft
+            climbing and the lower descending (equal altitudes: the higher slot index climbs)
+            (#661). True: BlueSky 1.1.1's behaviour in all three (``mvp-bluesky``,
+            ``mvp-3d-bluesky`` in the registry). The last two only matter for ``"3d"``.
+        boundary_tol: relative tolerance of the vertical-boundary test above, in [0, 1e-3]
+            (0: the exact ``|dz| < H`` of :func:`~nfair_env.conflicts.detect`).
     """
 
     method: str = "horizontal"
@@ -347,6 +447,8 @@ class MVPOptions:
     lookahead: float | None = None
     sensing_range: float | None = None
     approach: str = "line"
+    bluesky_compat: bool = False
+    boundary_tol: float = BOUNDARY_TOL
 
     def __post_init__(self) -> None:
         if self.approach not in ("direct", "line"):
@@ -363,6 +465,11 @@ class MVPOptions:
         if self.sensing_range is not None and not (isinstance(self.sensing_range, (int, float))
                                                    and self.sensing_range > 0 and not math.isnan(self.sensing_range)):
             raise ValueError(f"sensing_range must be None or a number > 0 (inf allowed), got {self.sensing_range!r}")
+        if not isinstance(self.bluesky_compat, bool):
+            raise ValueError(f"bluesky_compat must be a bool, got {self.bluesky_compat!r}")
+        if not (isinstance(self.boundary_tol, (int, float)) and not isinstance(self.boundary_tol, bool)
+                and 0.0 <= self.boundary_tol <= 1e-3):
+            raise ValueError(f"boundary_tol must be a number in [0, 1e-3], got {self.boundary_tol!r}")
 
 
 @dataclass
@@ -558,6 +665,14 @@ class MVPPolicy:
                                                    copy_of, b, si)
         else:
             gi, gj, tcpa, tlos = self._detect(pos, vel, active, sep_h, sep_v, look_b, sens_b, copy_of, b, unit, si)
+        compat = opt.bluesky_compat
+        if not compat and gi.shape[0]:  # level pairs on the vertical boundary are separated (#345)
+            sv_p = np.maximum(sep_v[gi], sep_v[gj])
+            off = on_vertical_boundary(npos[gj, 2] - pos[gi, 2], nvel[gj, 2] - vel[gi, 2], sv_p,
+                                       look_b[copy_of[gi]], opt.boundary_tol)
+            if off.any():
+                k = np.flatnonzero(~off)
+                gi, gj, tcpa, tlos = gi[k], gj[k], tcpa[k], tlos[k]
         # 2. MVP on the sensed conflict pairs
         rpz = np.maximum(sep_h[gi], sep_h[gj]) * opt.margin_h
         hpz = np.maximum(sep_v[gi], sep_v[gj]) * opt.margin_v
@@ -568,33 +683,38 @@ class MVPPolicy:
             pdv, ptv = _mvp_pairs_by_lookahead(d, vrel, tcpa, tlos, rpz, hpz, look_p, HEAD_ON_DCPA_M * unit)
         else:
             pdv, ptv = np.zeros((0, 3)), np.zeros(0)
+        level = vrel[:, 2] == 0.0
+        if not compat and level.any():  # a level pair splits vertically (#661)
+            pdv[level, 2] = split_level_pairs(pdv[level, 2], d[level, 2], gi[level], gj[level])
+            level = np.zeros_like(level)
         if picture:
             dv, tv = _ownship_dv(bn, gi, pdv, ptv)
         else:
-            dv, tv = _per_aircraft_dv(bn, gi, gj, pdv, ptv, vrel[:, 2] == 0.0)
+            dv, tv = _per_aircraft_dv(bn, gi, gj, pdv, ptv, level)
         if dv_scale is not None:
             f = np.asarray(dv_scale, dtype=np.float64)
             if f.shape != (b, n) or not np.all(np.isfinite(f)) or np.any(f < 0):
                 raise ValueError(f"dv_scale must be finite factors >= 0 of shape ({b}, {n}), got "
                                  f"{getattr(f, 'shape', None)}")
             dv = dv * f.reshape(bn, 1)
+        # the autopilot: direct guidance (also BlueSky's ap.vs in the 3D altitude rule)
+        r_al = np.maximum(scenarios.target_radius, 2.0 * scenarios.arrival_radius)[:, None]
+        lim = scenarios.limits
+        u, w, om = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al, lim, T,
+                                   approach=self.options.approach)
+        u, w, om = u.reshape(bn), w.reshape(bn), om.reshape(bn)
         conf_copy = np.zeros(b, dtype=bool)
         conf_copy[copy_of[gi]] = True
         upd = conf_copy[copy_of] & active
         if upd.any():
             self._update_commands(mem, upd, pos, vel, dv, tv, look_b[copy_of], traffic.goal.reshape(bn, 3),
-                                  gi, gi if picture else gj, d, vrel, rpz, hpz, T)
+                                  gi, gi if picture else gj, d, vrel, rpz, hpz, T, w)
         # 3. resume navigation
         if picture:
             reso = self._resume(mem, gi, gj, pos, vel, heading, active, sep_h, sens_b[copy_of], bn, npos, nvel)
         else:
             reso = self._resume(mem, gi, gj, pos, vel, heading, active, sep_h, sens_b[copy_of], bn)
         # 4. controls
-        r_al = np.maximum(scenarios.target_radius, 2.0 * scenarios.arrival_radius)[:, None]
-        lim = scenarios.limits
-        u, w, om = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al, lim, T,
-                                   approach=self.options.approach)
-        u, w, om = u.reshape(bn), w.reshape(bn), om.reshape(bn)
         if reso.any():
             k = np.flatnonzero(reso)
             u[k] = mem.gs[k]
@@ -625,10 +745,13 @@ class MVPPolicy:
         if new_sc.any():
             fresh |= np.repeat(new_sc, n)
             mem.scenario_id = np.array(scenarios.scenario_id, copy=True)
-        if fresh.any() and mem.pairs.shape[0]:
+        if fresh.any():
             bn = b * n
-            keep = ~(fresh[mem.pairs // bn] | fresh[mem.pairs % bn])
-            mem.pairs = mem.pairs[keep]
+            if mem.pairs.shape[0]:
+                keep = ~(fresh[mem.pairs // bn] | fresh[mem.pairs % bn])
+                mem.pairs = mem.pairs[keep]
+            for a in (mem.trk, mem.gs, mem.vs, mem.alt):  # a new flight has no ASAS command yet
+                a[fresh] = 0.0
         return mem
 
     def _detect(self, pos, vel, active, sep_h, sep_v, look_b, sens_b, copy_of, b, unit, si):
@@ -689,8 +812,11 @@ class MVPPolicy:
                 outs.append((ids[a[ok]], ids[c[ok]], det.tcpa[ok], det.t_in[ok]))
         return _sensed(outs, pos, npos, sens_b, copy_of, empty)
 
-    def _update_commands(self, mem, upd, pos, vel, dv, tv, look, goal, gi, gj, d, vrel, rpz, hpz, T):
-        """BlueSky ``MVP.resolve``'s commands for the aircraft of copies with a conflict."""
+    def _update_commands(self, mem, upd, pos, vel, dv, tv, look, goal, gi, gj, d, vrel, rpz, hpz, T, ap_vs):
+        """BlueSky ``MVP.resolve``'s commands for the aircraft of copies with a conflict.
+
+        ``ap_vs``: (B*N,) the autopilot's (direct guidance's) vertical speed.
+        """
         k = np.flatnonzero(upd)
         new = vel[k] + dv[k]
         mem.trk[k] = np.arctan2(new[:, 1], new[:, 0])
@@ -702,11 +828,7 @@ class MVPPolicy:
         else:
             vs = new[:, 2]
             mem.vs[k] = vs
-            # asasalt = z + vs t_V while the aircraft has a vertical solution within the lookahead;
-            # otherwise the selected altitude if the vertical speed heads there, else hold
-            has_v = (tv[k] < look[k]) & (np.abs(dv[k, 2]) > 0.0)
-            towards = np.sign(goal[k, 2] - z) == np.sign(vs)
-            alt = np.where(has_v, z + vs * np.where(has_v, tv[k], 0.0), np.where(towards, goal[k, 2], z))
+            alt = asas_altitude(z, vs, tv[k], dv[k, 2], goal[k, 2], ap_vs[k], look[k], self.options.bluesky_compat)
         # swvsact: in the (margin) zone horizontally and predicted inside 1.2 H next step
         if gi.shape[0]:
             hor = np.hypot(d[:, 0], d[:, 1]) < rpz
@@ -775,7 +897,9 @@ class MVPPolicy:
         traffic = Traffic(
             pos=ts.pos[None], heading=ts.heading[None], u=ts.u[None], w=ts.w[None], omega=ts.omega[None],
             active=ts.active[None], goal=ts.goal[None], goal_heading=ts.goal_heading[None],
-            time=np.array([ts.time]), steps=np.array([self._env_steps]), age=np.full((1, n), self._env_steps),
+            time=np.array([ts.time]), steps=np.array([self._env_steps]),
+            age=(np.asarray(ts.age)[None] if getattr(ts, "age", None) is not None  # per-slot ages (flows)
+                 else np.full((1, n), self._env_steps)),
         )
         if getattr(ts, "picture_pos", None) is not None:  # the broadcast picture (surveillance)
             traffic.picture_pos, traffic.picture_vel = ts.picture_pos[None], ts.picture_vel[None]

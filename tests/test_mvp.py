@@ -326,11 +326,12 @@ def test_evaluate_encounters_and_atc5(spec):
         assert s["collisions"]["mean"] == 0
         assert s["arrival_rate"]["mean"] == 1.0
         assert s["mean_path_efficiency"]["mean"] > 0.98
-        if spec == "mvp" or suite == "encounters-atc":
+        if suite == "encounters-atc":
             assert s["los_count"]["mean"] == 0
         else:
-            # mvp-3d, atc5 seed 10002: an aircraft returning to FL300 after a vertical
-            # manoeuvre ends 1000 ft below another at FL310 minus rounding (a "LoS" of 8e-11)
+            # atc5 seed 10002: two level aircraft 1000 ft apart minus rounding (FL290 / FL300 in
+            # metres) cross horizontally; MVP rightly leaves them alone (docs/mvp.md), and the
+            # simulator's strict s < 1 counts a "LoS" of 2e-15 (8e-11 for mvp-3d)
             assert s["worst_intrusion"]["mean"] < 1e-9
 
 
