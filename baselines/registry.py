@@ -42,11 +42,12 @@ def _direct():
     return DirectPolicy()
 
 
-def _mvp(method: str) -> Callable[[], Any]:
+def _mvp(method: str, bluesky_compat: bool = False) -> Callable[[], Any]:
     def build():
         from baselines.mvp import MVPOptions, MVPPolicy
 
-        return MVPPolicy(MVPOptions(method=method))
+        name = ("mvp" if method == "horizontal" else "mvp-3d") + ("-bluesky" if bluesky_compat else "")
+        return MVPPolicy(MVPOptions(method=method, bluesky_compat=bluesky_compat), name=name)
 
     return build
 
@@ -63,6 +64,8 @@ REFERENCE_POLICIES: dict[str, tuple[Callable[[], Any], str]] = {
     "direct": (_direct, "direct to goal, no avoidance"),
     "mvp": (_mvp("horizontal"), "MVP, BlueSky-equivalent (horizontal)"),
     "mvp-3d": (_mvp("3d"), "MVP 3D"),
+    "mvp-bluesky": (_mvp("horizontal", True), "MVP with BlueSky 1.1.1's policy quirks (boundary conflicts, #345)"),
+    "mvp-3d-bluesky": (_mvp("3d", True), "MVP 3D with BlueSky 1.1.1's quirks (#345, #660, #661)"),
 }
 REFERENCE_NAMES: tuple[str, ...] = tuple(REFERENCE_POLICIES)
 

@@ -449,3 +449,217 @@ def test_dv_scale_scales_each_aircrafts_resolution():
     np.testing.assert_allclose((newf - v)[upd], f.reshape(-1, 1)[upd] * (new1 - v)[upd], atol=1e-6)
     with pytest.raises(ValueError, match="dv_scale"):
         MVPPolicy().controls(tr, sb, dv_scale=-f)
+
+
+# ------------------------------------------------------------------------------ policy-layer fixes (docs/mvp.md)
+FT_M = 0.3048
+
+
+def _pair_traffic(z, heading, dist_nm=30.0, u=230.0, goal_nm=60.0):
+    """Two level aircraft converging head-on-ish (12 deg off), at altitudes ``z`` (m)."""
+    from nfair_env.units import NM
+
+    n = len(z)
+    pos = np.zeros((1, n, 3))
+    pos[0, :, 2] = z
+    pos[0, 1, 0] = dist_nm * NM
+    pos[0, 1, 1] = 0.3 * NM
+    hd = np.array(heading, dtype=float)
+    goal = pos.copy()
+    goal[0, :, 0] += goal_nm * NM * np.cos(hd)
+    goal[0, :, 1] += goal_nm * NM * np.sin(hd)
+    return pos, hd, goal
+
+
+def _fly_pair(pol, z, heading, steps, u=230.0):
+    """Fly two aircraft (SI, 1 s steps) under ``pol``; returns (positions (steps, 2, 3), goals, reso steps)."""
+    from nfair_env.scenarios.builder import build_scenario  # noqa: F401  (SI frame defaults)
+
+    sc = make_scenario("head_on_atc", np.random.default_rng(0))
+    sb = ScenarioBatch.from_scenarios([sc])
+    pos, hd, goal = _pair_traffic(z, heading)
+    sb.start_pos[...] = pos
+    sb.goal_pos[...] = goal
+    sb.goal_pos[..., 2] = pos[..., 2]
+    sb.start_heading[...] = hd
+    sb.goal_heading[...] = hd
+    tr = _traffic([sc], sb)
+    track, reso = [], 0
+    for _ in range(steps):  # bounded
+        c = pol.controls(tr, sb)
+        reso += pol.stats.resolution_aircraft_steps > 0 and pol._mem.pairs.shape[0] > 0
+        _advance(tr, c, sb.dt)
+        track.append(tr.pos[0].copy())
+    return np.array(track), sb.goal_pos[0], reso
+
+
+def test_level_pair_one_minimum_apart_is_no_conflict():
+    """FL290 / FL300 in metres are 1 ulp inside 1000 ft: no conflict, no manoeuvre, straight flight.
+
+    With BlueSky's quirk (``bluesky_compat``) the pair is resolved horizontally and held in
+    resolution until CPA, flying off its line.
+    """
+    z = np.array([29000 * FT_M, 30000 * FT_M])
+    assert z[1] - z[0] < 1000 * FT_M  # the rounding that made the false conflict
+    heading = [math.radians(6.0), math.pi + math.radians(6.0)]
+    fixed = MVPPolicy()
+    tr_f, goal, reso_f = _fly_pair(fixed, z, heading, 300)
+    assert fixed.stats.conflict_pair_steps == 0 and reso_f == 0
+    # straight lines: every point on the start-goal line
+    start = tr_f[0]
+    for a in range(2):
+        d = goal[a, :2] - start[a, :2]
+        e = d / np.linalg.norm(d)
+        rel = tr_f[:, a, :2] - start[a, :2]
+        off = np.abs(e[0] * rel[:, 1] - e[1] * rel[:, 0])
+        assert off.max() < 1.0  # metres
+    old = MVPPolicy(MVPOptions(bluesky_compat=True))
+    tr_o, _, reso_o = _fly_pair(old, z, heading, 300)
+    assert old.stats.conflict_pair_steps > 0 and reso_o > 30
+    # a pair truly inside the zone (900 ft) is still a conflict, resolved either way
+    inside = MVPPolicy()
+    _fly_pair(inside, np.array([29000 * FT_M, 29900 * FT_M]), heading, 60)
+    assert inside.stats.conflict_pair_steps > 0
+
+
+def test_on_vertical_boundary_rule():
+    from baselines.mvp import on_vertical_boundary
+
+    H = 1000 * FT_M
+    dz = np.array([H, -H, 30000 * FT_M - 29000 * FT_M, 0.999 * H, H, H * 1.5])
+    dvs = np.array([0.0, 0.0, 0.0, 0.0, 1.0, 0.0])
+    np.testing.assert_array_equal(on_vertical_boundary(dz, dvs, H, 300.0), [True, True, True, False, False, True])
+    # tol = 0: exact detection's own boundary (|dz| >= H)
+    np.testing.assert_array_equal(on_vertical_boundary(dz, dvs, H, 300.0, tol=0.0),
+                                  [True, True, False, False, False, True])
+
+
+def test_route_factor_bounded_on_random_atc():
+    """The failing episode (random_atc, N = 20, density 40, seed 6): aircraft 7 flew 2.2x its
+    route under BlueSky's boundary conflicts; with the fix every aircraft stays below 1.1x."""
+    from training.evaluate import run_batch
+
+    opts = {"n_aircraft": 20, "density": 40.0}
+    (ep,), _ = run_batch(MVPPolicy(), "random_atc", [6], opts)
+    eff = np.array(ep["metrics"]["path_efficiency"], dtype=float)
+    assert np.all(1.0 / eff < 1.1), 1.0 / eff.min()
+    assert ep["metrics"]["arrival_rate"] == 1.0
+    assert ep["metrics"]["worst_intrusion"] < 1e-9
+    (old,), _ = run_batch(MVPPolicy(MVPOptions(bluesky_compat=True)), "random_atc", [6], opts)
+    assert 1.0 / min(old["metrics"]["path_efficiency"]) > 1.7
+
+
+def test_level_pair_splits_vertically_3d():
+    """#661: a level pair in conflict: the upper aircraft climbs, the lower descends (3D).
+
+    BlueSky (compat) gives both the same vertical change, i_V / t_V / 2 each.
+    """
+    z = np.array([29000 * FT_M, 29500 * FT_M])  # 500 ft apart: a true conflict
+    sc = make_scenario("head_on_atc", np.random.default_rng(0))
+    sb = ScenarioBatch.from_scenarios([sc])
+    pos, hd, goal = _pair_traffic(z, [0.0, math.pi], dist_nm=20.0)
+    tr = _traffic([sc], sb)
+    tr.pos[...], tr.heading[...], tr.goal[...] = pos, hd, goal
+    tr.u[...] = 230.0
+    res = resolve(tr.pos[0], tr.vel[0], R, H, T, method="3d")
+    assert res.n_conflicts == 1
+    same = res.dv[:, 2]
+    assert same[0] == same[1] != 0.0  # BlueSky's resolve: both the same way
+    for compat, want in ((False, [-1.0, 1.0]), (True, [np.sign(same[0])] * 2)):
+        pol = MVPPolicy(MVPOptions(method="3d", bluesky_compat=compat))
+        c = pol.controls(tr, sb)
+        np.testing.assert_array_equal(np.sign(c[0, :, 1]), want)
+        if not compat:  # the same magnitude as BlueSky's, split
+            np.testing.assert_allclose(np.abs(pol._mem.vs), abs(same[0]))
+    # equal altitudes: the higher slot index climbs
+    tr.pos[0, :, 2] = z[0]
+    c = MVPPolicy(MVPOptions(method="3d")).controls(tr, sb)
+    np.testing.assert_array_equal(np.sign(c[0, :, 1]), [-1.0, 1.0])
+
+
+def test_split_level_pairs_rule():
+    from baselines.mvp import split_level_pairs
+
+    v = np.array([2.0, -2.0, 2.0, 2.0])
+    dz = np.array([100.0, 100.0, -100.0, 0.0])
+    np.testing.assert_array_equal(split_level_pairs(v, dz, np.array([0, 0, 0, 0]), np.array([1, 1, 1, 1])),
+                                  [2.0, 2.0, -2.0, 2.0])
+    # seen from the other aircraft (ordered pairs): the opposite half
+    np.testing.assert_array_equal(split_level_pairs(v, -dz, np.array([1, 1, 1, 1]), np.array([0, 0, 0, 0])),
+                                  [-2.0, -2.0, 2.0, -2.0])
+
+
+def test_asas_altitude_no_conflict_keeps_selected_altitude():
+    """#660: an aircraft without a conflict pair (t_V = inf) climbing at the autopilot's rate.
+
+    Default: its target is the selected altitude. BlueSky: z + 1e9 vs (climbs on past it).
+    """
+    from baselines.mvp import asas_altitude
+
+    z, vs, sel = np.array([9000.0]), np.array([10.0]), np.array([9600.0])
+    inf, zero = np.array([np.inf]), np.array([0.0])
+    np.testing.assert_allclose(asas_altitude(z, vs, inf, zero, sel, vs, 300.0), sel)
+    np.testing.assert_allclose(asas_altitude(z, vs, inf, zero, sel, vs, 300.0, bluesky_compat=True), 9000.0 + 1e10)
+    # a level aircraft without conflict holds (both)
+    for compat in (False, True):
+        np.testing.assert_allclose(asas_altitude(z, zero, inf, zero, z, zero, 300.0, compat), z)
+    # with a vertical solution: z + vs t_V (both); a pair in LoS (t_V < 0): |t_V| by default
+    tv, dvz = np.array([40.0]), np.array([2.0])
+    for compat in (False, True):
+        np.testing.assert_allclose(asas_altitude(z, vs, tv, dvz, sel, vs, 300.0, compat), 9400.0)
+    np.testing.assert_allclose(asas_altitude(z, vs, -tv, dvz, sel, vs, 300.0), 9400.0)
+    np.testing.assert_allclose(asas_altitude(z, vs, -tv, dvz, sel, vs, 300.0, bluesky_compat=True), 8600.0)
+
+
+def test_bluesky_compat_options_and_registry():
+    from baselines.registry import make_reference_policy
+
+    for name, method, compat in (("mvp", "horizontal", False), ("mvp-3d", "3d", False),
+                                 ("mvp-bluesky", "horizontal", True), ("mvp-3d-bluesky", "3d", True)):
+        pol = make_reference_policy(name)
+        assert pol.name == name and pol.options.method == method and pol.options.bluesky_compat is compat
+    for kw, field in (({"bluesky_compat": 1}, "bluesky_compat"), ({"boundary_tol": -1e-9}, "boundary_tol"),
+                      ({"boundary_tol": 0.1}, "boundary_tol")):
+        with pytest.raises(ValueError, match=field):
+            MVPOptions(**kw)
+
+
+def test_replaced_slot_starts_with_clean_memory():
+    """A slot whose aircraft is replaced mid-episode (simulator respawn sets age = 0) starts with
+    clean controller memory: MVP remembers no pair of the old flight and gives the new one the
+    controls a fresh policy gives it; NF's Phi history there is the fresh one too."""
+    from baselines.nf import NFPolicy
+    from nfair_env.config import EnvConfig
+    from nfair_env.dynamics import controls_to_actions
+    from nfair_env.sim import Simulator
+
+    sim = Simulator("head_on_atc", 1, EnvConfig(), autoreset_mode="disabled")
+    sim.reset(seed=[0])
+    pol, nf = MVPPolicy(), NFPolicy()
+    n = sim.n_aircraft
+    for _ in range(400):  # bounded: until MVP remembers the head-on pair
+        c = pol.controls(sim.traffic, sim.scenarios)
+        nf.controls(sim.traffic, sim.scenarios)
+        if pol._mem.pairs.shape[0]:
+            break
+        sim.step(controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sim.scenarios.limits))
+    assert pol._mem.pairs.shape[0] == 1 and np.isfinite(nf._prev_phi[0]).all()
+    old_phi = nf._prev_phi[0, 1]
+    sim.traffic.active[0, 1] = False  # the flight in slot 1 leaves ...
+    mask = np.zeros((1, n), bool)
+    mask[0, 1] = True
+    assert sim.respawn(mask)[0, 1]  # ... and a new one takes the slot
+    assert sim.traffic.age[0, 1] == 0 and sim.traffic.active[0, 1]
+    c = pol.controls(sim.traffic, sim.scenarios)
+    fresh = MVPPolicy()
+    c_fresh = fresh.controls(sim.traffic, sim.scenarios)
+
+    def with_slot(keys):
+        return sorted(int(k) for k in keys if k // n == 1 or k % n == 1)
+
+    assert with_slot(pol._mem.pairs) == with_slot(fresh._mem.pairs)
+    np.testing.assert_allclose(c[0, 1], c_fresh[0, 1])
+    nf.controls(sim.traffic, sim.scenarios)
+    nf_fresh = NFPolicy()
+    nf_fresh.controls(sim.traffic, sim.scenarios)
+    assert nf._prev_phi[0, 1] == nf_fresh._prev_phi[0, 1] != old_phi

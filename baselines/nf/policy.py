@@ -283,7 +283,9 @@ class NFPolicy:
                 self._setup(scenarios)
             self._last_single = True
             ds = None if sensing_radius is None else np.asarray(sensing_radius, dtype=np.float64)[None]
-            return self._controls(as_batch(traffic), self._single, record, ds)[0]
+            age = getattr(traffic, "age", None)  # per-slot ages where the state has them (flows)
+            tb = as_batch(traffic, None if age is None else np.asarray(age, dtype=np.int64)[None])
+            return self._controls(tb, self._single, record, ds)[0]
         self._last_single = False
         return self._controls(traffic, scenarios, record, sensing_radius)
 
