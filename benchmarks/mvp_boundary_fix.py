@@ -33,8 +33,8 @@ def _ci(d: np.ndarray) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from training.evaluate import run_batch
     from baselines.registry import make_reference_policy
+    from training.evaluate import run_batch
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=25)

@@ -473,8 +473,6 @@ def _pair_traffic(z, heading, dist_nm=30.0, u=230.0, goal_nm=60.0):
 
 def _fly_pair(pol, z, heading, steps, u=230.0):
     """Fly two aircraft (SI, 1 s steps) under ``pol``; returns (positions (steps, 2, 3), goals, reso steps)."""
-    from nfair_env.scenarios.builder import build_scenario  # noqa: F401  (SI frame defaults)
-
     sc = make_scenario("head_on_atc", np.random.default_rng(0))
     sb = ScenarioBatch.from_scenarios([sc])
     pos, hd, goal = _pair_traffic(z, heading)
@@ -514,7 +512,7 @@ def test_level_pair_one_minimum_apart_is_no_conflict():
         off = np.abs(e[0] * rel[:, 1] - e[1] * rel[:, 0])
         assert off.max() < 1.0  # metres
     old = MVPPolicy(MVPOptions(bluesky_compat=True))
-    tr_o, _, reso_o = _fly_pair(old, z, heading, 300)
+    _, _, reso_o = _fly_pair(old, z, heading, 300)
     assert old.stats.conflict_pair_steps > 0 and reso_o > 30
     # a pair truly inside the zone (900 ft) is still a conflict, resolved either way
     inside = MVPPolicy()
