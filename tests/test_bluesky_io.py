@@ -191,24 +191,37 @@ def test_reader_subset_hand_written(tmp_path):
     # goal heading: the bearing of the last leg (waypoint 52.0N 3.5E -> goal), not of start -> goal
     wx, wy = Projection(52.0, 4.0).to_xy(52.0, 3.5)
     assert sc.goal_heading[0] == pytest.approx(math.atan2(sc.goal_pos[0, 1] - wy, sc.goal_pos[0, 0] - wx), abs=1e-12)
-    assert sc.goal_heading[1] == pytest.approx(math.pi, abs=0.02)  # KL2 flies west
+    assert abs(abs(sc.goal_heading[1]) - math.pi) < 0.02  # KL2 flies west
     assert sc.workspace.contains(sc.start_pos).all() and sc.workspace.contains(sc.goal_pos).all()
     assert np.all(sc.sep_h == 5 * NM) and np.all(sc.sep_v == 1000 * FT)
 
 
 @pytest.mark.parametrize("line, msg", [
-    ("CRE KL1 B738 52.0 3.0 90 FL300", r"h.scn:2: CRE: expected acid,type,lat,lon,hdg,alt,spd"),
-    ("CRE KL1 B738 EHAM 3.0 90 FL300 280", r":2: CRE: latitude"),
+    ("CRE KL1 B738 52.0", r"h.scn:2: CRE: expected acid,type,lat,lon\[,hdg,alt,spd\]"),
+    ("CRE KL1,B738,52.0,3.0,90,FL300,280,9", r"h.scn:2: CRE: expected acid,type,lat,lon\[,hdg,alt,spd\], got 8"),
+    ("CRE KL1 B738 EHAM 3.0 90 FL300 280", r":2: CRE: position 'EHAM' by name needs BlueSky's navigation database"),
+    ("CRE KL1 B738 EHAM/RW18L * 0 0", r":2: CRE: position 'EHAM/RW18L' by name"),
+    ("CRE KL1 B738 52.0 3.0 90 -5000 280", r":2: CRE: altitude must be >= 0 ft, got '-5000'"),
+    ("CRE KL1 B738 52.0 3.0 90M FL300 280", r":2: CRE: magnetic heading '90M'"),
+    ("CRE KL1 B738 52.0 3.0 90 FL300 0", r":2: CRE: speed must be > 0, got '0' \(a stationary aircraft"),
+    ("ADDWPT KL0 52.5 4.0 -100", r":2: ADDWPT: altitude must be >= 0 ft"),
+    ("ADDWPT KL0 SPY", r":2: ADDWPT: waypoint 'SPY' by name needs BlueSky's navigation database"),
+    ("SYN SUPER 8", r":2: SYN: the traffic comes from BlueSky's synthetic-traffic generator"),
+    ("00:00:00.00>PCALL other.scn", r":2: PCALL: the traffic comes from another scenario file"),
+    ("MCRE 5", r":2: MCRE: the traffic comes from random aircraft"),
+    ("%0 ADDWPT EH019", r":2: %0: %0 is a PCALL argument"),
+    ("00:10>ZONER 5", r":2: time: time prefix '00:10' is not H:MM:SS"),
     ("CRE KL1 B738 52.0 3.0 90 FLxyz 280", r":2: CRE: altitude"),
     ("CRE KL1 B738 52.0 3.0 90 FL300 fast", r":2: CRE: speed"),
     ("CRE KL1 B738 95.0 3.0 90 FL300 280", r":2: CRE: latitude must be in"),
     ("ADDWPT KL9 52.0 3.0", r":2: ADDWPT: unknown aircraft 'KL9'"),
-    ("DEST KL0 EHAM", r":2: DEST: expected acid,lat,lon"),
+    ("DEST KL0 EHAM", r":2: DEST: destination 'EHAM' by name needs BlueSky's navigation database"),
+    ("DEST KL0 52.0", r":2: DEST: expected acid,lat,lon"),
     ("ZONER -1", r":2: ZONER: value must be > 0"),
     ("ZONER", r":2: ZONER: expected a value"),
     ("DTLOOK 1:2:3:4", r":2: DTLOOK: time"),
-    ("00:01:00.00>CRE KL1 B738 52.0 3.0 90 FL300 280", r":2: CRE: at t = 60 s"),
-    ("AREA NOSUCH", r":2: AREA: area 'NOSUCH' is not a CIRCLE"),
+    ("AREA NOSUCH", r":2: AREA: area 'NOSUCH' is not a CIRCLE or BOX"),
+    ("AREA 1,2,3,4,5,6,7", r":2: AREA: a polygon needs lat,lon pairs"),
     ("CIRCLE WS 52 4", r":2: CIRCLE: expected name,lat,lon,radius"),
     ("CRE KL0 A320 52.1 4.0 0 FL300 280", r":2: CRE: aircraft 'KL0' already exists"),
 ])
@@ -220,13 +233,12 @@ def test_reader_errors_name_line_and_command(tmp_path, line, msg):
 
 
 def test_reader_whole_file_errors(tmp_path):
-    with pytest.raises(ValueError, match="no CRE"):
-        from_bluesky(_write(tmp_path, f"{T0}ZONER 5\n"))
-    with pytest.raises(ValueError, match=r":1: CRE: aircraft 'KL0' has no destination"):
-        from_bluesky(_write(tmp_path, f"{T0}CRE KL0 A320 52.0 4.0 0 FL300 280\n"))
-    # a speed outside the generic jet's envelope names the CRE line
-    with pytest.raises(ValueError, match=r"CRE on line 2"):
-        from_bluesky(_write(tmp_path, f"# x\n{T0}CRE KL0 A320 52.0 4.0 0 FL300 150\n{T0}ADDWPT KL0 52.5 4.0\n"))
+    with pytest.raises(ValueError, match=r"no CRE command: the file describes no traffic \(its commands: PAN, ZONER\)"):
+        from_bluesky(_write(tmp_path, f"{T0}ZONER 5\n{T0}PAN 0 0\n"))
+    # two aircraft at one position: both CRE lines named
+    with pytest.raises(ValueError, match=r"start in collision .*\(KL0: CRE on line 2, KL1: CRE on line 3\)"):
+        from_bluesky(_write(tmp_path, f"# x\n{T0}CRE KL0 A320 52.0 4.0 0 FL300 280\n{T0}CRE KL1 A320 52.0 4.0 90 "
+                                      "FL300 280\n"))
     p = tmp_path / "bin.scn"
     p.write_bytes(b"\xff\xfe\x00")
     with pytest.raises(ValueError, match="not a text file"):
@@ -278,25 +290,231 @@ def test_start_collision_named_for_small_and_large_n(n):
         build_scenario("c", start, goal, "si", ws, 100)
 
 
-def test_reader_heading_only_traffic_with_route_length(tmp_path):
-    """A BlueSky-style test file: heading-only traffic converging on a point, display and
-    resolution commands, an AREA box (all ignored with one warning)."""
-    lines = [f"{T0}AREA 4.0 4.0 -4.0 -4.0 0.0", f"{T0}PAN 0 0", f"{T0}ASAS ON", f"{T0}RESO MVP"]
-    n = 6
+def _converging(n=6, radius_nm=40.0, head=()):
+    """Heading-only traffic on a circle about (0, 0), each aircraft heading for the centre."""
+    lines = list(head)
+    proj = Projection(0.0, 0.0)
     for k in range(n):
         brg = 360.0 * k / n  # start 40 NM from (0, 0) on bearing brg, heading back to the centre
-        x, y = 40 * NM * math.sin(math.radians(brg)), 40 * NM * math.cos(math.radians(brg))
-        lat, lon = Projection(0.0, 0.0).to_latlon(x, y)
+        x, y = radius_nm * NM * math.sin(math.radians(brg)), radius_nm * NM * math.cos(math.radians(brg))
+        lat, lon = proj.to_latlon(x, y)
         # radial lines of the projection are great circles: the heading towards the centre
-        hdg = Projection(0.0, 0.0).heading_to_true(np.array([x]), np.array([y]), np.array([math.atan2(-y, -x)]))[0]
+        hdg = proj.heading_to_true(np.array([x]), np.array([y]), np.array([math.atan2(-y, -x)]))[0]
         lines.append(f"{T0}CRE T{k},B744,{float(lat):.9f},{float(lon):.9f},{hdg:.7f},FL200,300")
-    p = _write(tmp_path, "\n".join(lines) + "\n")
-    with pytest.warns(UserWarning), pytest.raises(ValueError, match=r":5: CRE: aircraft 'T0' has no destination"):
-        from_bluesky(p)
-    with pytest.warns(UserWarning, match=r"AREA box \(line 1.*PAN \(line 2\).*ASAS \(line 3\).*RESO \(line 4\)"):
+    return "\n".join(lines) + "\n"
+
+
+def test_reader_heading_only_traffic_with_route_length(tmp_path):
+    """A BlueSky-style test file: heading-only traffic converging on a point, display and
+    resolution commands (ignored with one warning)."""
+    p = _write(tmp_path, _converging(head=[f"{T0}PAN 0 0", f"{T0}ASAS ON", f"{T0}RESO MVP"]))
+    with pytest.warns(UserWarning, match=r"PAN \(line 1\).*ASAS \(line 2\).*RESO \(line 3\)"):
         sc = from_bluesky(p, route_length=80 * NM, ref=(0.0, 0.0))
     # each goal is the antipodal start: 80 NM ahead on a great circle through the centre
     np.testing.assert_allclose(sc.goal_pos[:, :2], -sc.start_pos[:, :2], atol=1e-3)
     np.testing.assert_allclose(sc.goal_pos[:, 2], sc.start_pos[:, 2])
     with pytest.raises(ValueError, match="route_length"):
         from_bluesky(p, route_length=-1.0)
+
+
+def test_reader_no_destination_flies_the_workspace_diameter(tmp_path):
+    """Without ADDWPT/DEST an aircraft flies straight ahead the workspace's diameter (one warning);
+    in-trail aircraft keep distinct goals."""
+    with pytest.warns(UserWarning, match=r"6 aircraft without a destination .* fly straight ahead 100.0 NM"):
+        sc = from_bluesky(_write(tmp_path, _converging()), ref=(0.0, 0.0))
+    # the traffic's workspace: 40 NM + 10 NM margin; each aircraft flies 100 NM through the centre
+    np.testing.assert_allclose(np.hypot(*sc.goal_pos[:, :2].T), 60 * NM, rtol=1e-9)
+    np.testing.assert_allclose(sc.goal_pos[:, :2] / 60, -sc.start_pos[:, :2] / 40, atol=1e-3)
+    np.testing.assert_allclose(sc.goal_heading, sc.start_heading, atol=1e-9)
+    assert sc.workspace.contains(sc.goal_pos).all()
+    trail = (f"{T0}CRE A,A320,0,0,90,FL300,300\n{T0}CRE B,A320,0,-0.2,90,FL300,300\n"
+             f"{T0}CRE C,A320,0,-0.4,90,FL300,300\n")
+    with pytest.warns(UserWarning, match="without a destination"):
+        tr = from_bluesky(_write(tmp_path, trail), ref=(0.0, -0.2))
+    assert np.diff(tr.goal_pos[:, 0]).max() < -10 * NM  # spaced like the starts, not one exit point
+
+
+def test_reader_bluesky_syntax(tmp_path):
+    """What BlueSky's own files use: ';'-separated commands, 4-field time stamps with tabs,
+    T-suffixed headings, comma/blank mixes, "ACID CMD" order, line continuations, IC."""
+    plain = (f"{T0}ZONER 5.0\n{T0}CRE KL1,B744,52.0,3.0,90,FL300,280\n{T0}ADDWPT KL1,52.0,5.0,FL300\n"
+             f"{T0}CRE KL2,B744,52.2,4.0,180,FL300,280\n{T0}DEST KL2,51.5,4.0\n")
+    ref = from_bluesky(_write(tmp_path, plain, "plain.scn"))
+    odd = ("# BlueSky style\n"
+           " 0:00:00.00>symbol;label;ZONER 5.0;\n"
+           "0:00:00:00>CRE\tKL1\tB744 52.0, 3.0 ,90T,FL300,280;KL1 ADDWPT 52.0 5.0 FL300\n"
+           "00:00:00.00> CRE KL2 , B744 , 52.2 , 4.0 , 180.0T , FL300 , \\\n"
+           "  280\n"
+           "00:00:00.00>DEST KL2 51.5 , 4.0 ; ECHO done\n"
+           "00:15:00.00>IC\n"
+           "00:15:00.00>CRE KL3,B744,60,4,0,FL300,280\n")
+    with pytest.warns(UserWarning, match=r"SYMBOL \(line 2\), LABEL \(line 2\), ECHO \(line 6\)"):
+        sc = from_bluesky(_write(tmp_path, odd, "odd.scn"))
+    assert sc.n_aircraft == 2  # KL3 comes after the IC (BlueSky restarts the file there)
+    _assert_same_traffic(ref, sc, pos_atol=1e-9)
+
+
+def test_reader_cre_optional_arguments(tmp_path):
+    """CRE acid,type,lat,lon[,hdg,alt,spd]: BlueSky's defaults 0 deg and 0 ft; a speed left
+    out is the generic jet's desired speed (one warning)."""
+    text = (f"{T0}CRE A,A320,52.0,4.0\n{T0}ADDWPT A,52.5,4.0\n"
+            f"{T0}CRE B,,52.0,4.3,,FL300,\n{T0}ADDWPT B,52.0,4.8\n"
+            f"{T0}CRE C,A320,52.0,3.7,*,FL300,280\n{T0}ADDWPT C,52.3,3.7\n")
+    with pytest.warns(UserWarning, match=r"speed left out .* 230 m/s TAS for A \(line 1\), B \(line 3\)"):
+        sc = from_bluesky(_write(tmp_path, text))
+    np.testing.assert_allclose(sc.limits.u_desired[:2], 230.0)
+    assert sc.start_pos[0, 2] == 0.0 and sc.start_pos[1, 2] == pytest.approx(30000 * FT)
+    np.testing.assert_allclose(sc.start_heading[[0, 2]], math.pi / 2, atol=0.01)  # 0 deg true: north
+
+
+def test_reader_box_area_becomes_enclosing_cylinder(tmp_path):
+    """AREA lat,lon,lat,lon (and BOX + AREA name): the circle about the box's centre through its
+    corners, with a warning; the altitudes in either order."""
+    text = (f"{T0}AREA 1.0,1.0,-1.0,-1.0,FL400,FL200\n{T0}CRE A,A320,0.5,0.0,180,FL300,280\n"
+            f"{T0}ADDWPT A,-0.5,0.0\n")
+    with pytest.warns(UserWarning, match=r"the box area of line 1 becomes its enclosing cylinder \(radius 84.9 NM"):
+        sc = from_bluesky(_write(tmp_path, text))
+    corner = R_EARTH * math.acos(math.cos(math.radians(1.0)) ** 2)  # (0, 0) to (1, 1): cos c = cos(1) cos(1)
+    assert sc.workspace.radius == pytest.approx(corner, rel=1e-6)
+    assert sc.workspace.center == pytest.approx((0.0, 0.0, 0.0), abs=1e-6)
+    assert (sc.workspace.z_min, sc.workspace.z_max) == pytest.approx((20000 * FT, 40000 * FT))
+    box = (f"{T0}BOX WS,-1.0,-1.0,1.0,1.0,FL200,FL400\n{T0}AREA WS\n{T0}CRE A,A320,0.5,0.0,180,FL300,280\n"
+           f"{T0}ADDWPT A,-0.5,0.0\n")
+    with pytest.warns(UserWarning, match="enclosing cylinder"):
+        sc2 = from_bluesky(_write(tmp_path, box, "box.scn"))
+    assert sc2.workspace == sc.workspace
+    # an area below the traffic is widened to hold it (one warning)
+    low = f"{T0}AREA 1.0,1.0,-1.0,-1.0,10000,10\n{T0}CRE A,A320,0.5,0.0,180,0,280\n{T0}ADDWPT A,-0.5,0.0,FL300\n"
+    with pytest.warns(UserWarning, match=r"does not hold every start and destination: widened \(altitudes 10-10000 "
+                                         r"-> 0-30000 ft\)"):
+        sc3 = from_bluesky(_write(tmp_path, low, "low.scn"))
+    assert (sc3.workspace.z_min, sc3.workspace.z_max) == pytest.approx((0.0, 30000 * FT))
+
+
+def test_reader_own_speed_limits(tmp_path):
+    """A CRE speed outside the frame's range: that aircraft gets the generic jet's envelope scaled
+    to its speed (one warning); the others keep the frame's."""
+    from nfair_env.scenarios.defaults import ATC
+
+    text = (f"{T0}CRE SLOW,A320,52.0,4.0,0,FL100,180\n{T0}ADDWPT SLOW,52.5,4.0\n"
+            f"{T0}CRE FAST,A320,52.0,4.5,0,FL300,450\n{T0}ADDWPT FAST,52.5,4.5\n"
+            f"{T0}CRE OK,A320,52.0,5.0,0,FL300,280\n{T0}ADDWPT OK,52.5,5.0\n")
+    with pytest.warns(UserWarning, match=r"2 aircraft fly outside the frame's speed range .*SLOW .*\(line 1\), "
+                                         r"FAST .*\(line 3\)") as rec:
+        sc = from_bluesky(_write(tmp_path, text))
+    assert sum("speed range" in str(w.message) for w in rec) == 1
+    lim, u = ATC["limits"], sc.limits.u_desired
+    assert u[0] == pytest.approx(float(cas2tas(180 * BS_KT, 10000 * FT)))
+    np.testing.assert_allclose(sc.limits.u_min[:2], u[:2] * lim["u_min"] / lim["u_desired"], rtol=1e-12)
+    np.testing.assert_allclose(sc.limits.u_max[:2], u[:2] * lim["u_max"] / lim["u_desired"], rtol=1e-12)
+    assert (sc.limits.u_min[2], sc.limits.u_max[2]) == (lim["u_min"], lim["u_max"])
+    # explicit limits win
+    sc2 = from_bluesky(_write(tmp_path, text), limits={"u_min": 50.0, "u_max": 400.0})
+    np.testing.assert_allclose(sc2.limits.u_min, 50.0)
+
+
+def test_reader_unknown_type_falls_back_to_generic_jet(tmp_path):
+    pytest.importorskip("openap")
+    from nfair_env.scenarios.defaults import ATC
+
+    text = (f"{T0}CRE A,A320,52.0,4.0,0,FL300,280\n{T0}ADDWPT A,52.5,4.0\n"
+            f"{T0}CRE B,MATRIX,52.0,4.5,0,FL300,280\n{T0}ADDWPT B,52.5,4.5\n"
+            f"{T0}CRE C,MATRIX,52.0,5.0,0,FL300,280\n{T0}ADDWPT C,52.5,5.0\n")
+    with pytest.warns(UserWarning, match=r"generic jet .* stands in for: MATRIX \(not in OpenAP\)") as rec:
+        sc = from_bluesky(_write(tmp_path, text), use_types=True)
+    assert sum("stands in" in str(w.message) for w in rec) == 1
+    assert sc.aircraft_type == ("A320", None, None)
+    assert sc.limits.omega_max[1] == ATC["limits"]["omega_max"] and sc.limits.u_max[2] == ATC["limits"]["u_max"]
+
+
+def test_reader_max_range_and_bound(tmp_path):
+    """Positions beyond max_range from the reference are an error naming the line and the bound."""
+    from nfair_env.scenarios.bluesky import MAX_RANGE, stretch_bound
+
+    rho = MAX_RANGE
+    assert stretch_bound(rho) == pytest.approx((rho / R_EARTH) ** 2 / 6, rel=5e-3)
+    assert stretch_bound(math.pi * R_EARTH) == math.inf and stretch_bound(0.0) == 0.0
+    anti = f"{T0}CRE A,A320,52.0,4.0,0,FL300,280\n{T0}DEST A,-52.0,-176.0\n"
+    with pytest.raises(ValueError, match=r":2: destination \(-52, -176\) is 20015 km .*beyond max_range = 926 km.*"
+                                         r"up to inf.*0.35% within max_range"):
+        from_bluesky(_write(tmp_path, anti))
+    far = f"{T0}CRE A,A320,10.0,4.0,0,FL300,280\n{T0}ADDWPT A,10.5,4.0\n{T0}CRE B,A320,30.0,4.0,0,FL300,280\n" \
+          f"{T0}ADDWPT B,30.5,4.0\n"
+    with pytest.raises(ValueError, match=r":1: start \(10, 4\) is 1112 km from .*stretches distances by up to 0.51%"):
+        from_bluesky(_write(tmp_path, far))
+    sc = from_bluesky(_write(tmp_path, far), max_range=1500e3)
+    assert sc.n_aircraft == 2
+    with pytest.raises(ValueError, match="max_range"):
+        from_bluesky(_write(tmp_path, far), max_range=0.0)
+
+
+def test_reader_late_route_commands_warn(tmp_path):
+    text = f"{T0}CRE A,A320,52.0,4.0,0,FL300,280\n00:00:30.00>ADDWPT A,52.5,4.0\n00:01:00.00>ZONER 3\n"
+    with pytest.warns(UserWarning, match=r"applied from the start .*ADDWPT A \(line 2, 30 s after its CRE\), "
+                                         r"ZONER \(line 3, t = 60 s\)"):
+        sc = from_bluesky(_write(tmp_path, text))
+    assert sc.sep_h[0] == pytest.approx(3 * NM) and getattr(sc, "start_time", None) is None
+
+
+# --- timed entries ------------------------------------------------------------------------------------
+
+def test_reader_timed_cre_is_a_scheduled_entry(tmp_path):
+    text = (f"{T0}CRE A,A320,52.0,4.0,0,FL300,280\n{T0}ADDWPT A,52.5,4.0\n"
+            "00:02:30.50>CRE B,A320,52.0,4.5,0,FL300,280\n00:02:30.50>ADDWPT B,52.5,4.5\n"
+            "01:00:00>CRE C,A320,52.0,5.0,0,FL300,280;ADDWPT C,52.5,5.0\n"
+            "00:30:00>CRE D,A320,52.0,5.5,0,FL300,280\n00:30:00>ADDWPT D,52.5,5.5\n")
+    sc = from_bluesky(_write(tmp_path, text))
+    # BlueSky runs lines in order: D's line, timed before C's, runs when C's is due
+    np.testing.assert_array_equal(sc.start_time, [0.0, 150.5, 3600.0, 3600.0])
+    assert sc.max_steps >= 3600 + 2 * 55.6e3 / sc.limits.u_desired.max()
+
+
+def test_timed_roundtrip(tmp_path):
+    """to_bluesky writes timed CREs in time order; from_bluesky reads the same entries back."""
+    from nfair_env.scenarios import scenario_from_dict
+
+    data = make_scenario("random_atc", np.random.default_rng(10004), n_aircraft=8).to_dict()
+    data["start_time"] = [0.0, 900.0, 12.25, 0.0, 3601.5, 60.000001, 7200.0, 12.25]
+    sc = scenario_from_dict(data)
+    text = to_bluesky(sc)
+    body = [ln for ln in text.splitlines() if not ln.startswith("#")]
+    stamps = [ln.split(">", 1)[0] for ln in body]
+    assert "00:15:00.00>CRE AC001," in text and "01:00:01.50>CRE AC004," in text and "00:01:00.000001>CRE AC005," in text
+    from nfair_env.scenarios.scn_syntax import parse_time
+
+    assert [parse_time(t) for t in stamps] == sorted(parse_time(t) for t in stamps)  # BlueSky's order
+    back = _roundtrip(sc, tmp_path)
+    np.testing.assert_allclose(back.start_time, sc.start_time, rtol=0, atol=1e-9)
+    _assert_same_traffic(sc, back)
+    # untimed scenarios keep every line at t = 0
+    plain = make_scenario("random_atc", np.random.default_rng(10004), n_aircraft=8)
+    assert all(ln.startswith(T0) for ln in to_bluesky(plain).splitlines() if not ln.startswith("#"))
+    assert getattr(_roundtrip(plain, tmp_path), "start_time", None) is None
+
+
+def test_cli_export_timed(tmp_path):
+    from nfair_env.scenarios import save_scenario, scenario_from_dict
+
+    data = make_scenario("random_atc", np.random.default_rng(10005), n_aircraft=4).to_dict()
+    data["start_time"] = [0.0, 30.0, 60.0, 90.0]
+    src = tmp_path / "timed.json"
+    save_scenario(scenario_from_dict(data), src)
+    out = tmp_path / "timed.scn"
+    assert cli_main(["export-bluesky", str(src), "--out", str(out)]) == 0
+    assert "00:01:30.00>CRE AC003," in out.read_text()
+    np.testing.assert_allclose(from_bluesky(out).start_time, data["start_time"])
+
+
+# --- syntax --------------------------------------------------------------------------------------------
+
+def test_scn_syntax_units():
+    from nfair_env.scenarios.scn_syntax import parse_time, read_commands, split_command
+
+    assert split_command("CRE KL1,B744 , 52 4") == ("CRE", ("KL1", "B744", "52", "4"))
+    assert split_command("ADDWPT D 41.1,-75.1,,20") == ("ADDWPT", ("D", "41.1", "-75.1", "", "20"))
+    assert split_command("CRE,AC1,B744") == ("CRE", ("AC1", "B744"))
+    assert split_command("  ") is None
+    assert parse_time("0:00:00:00") == 0.0 and parse_time(" 1:02:03.5 ") == 3723.5 and parse_time("00:10") is None
+    cmds = read_commands("a 1\n00:00:05>B 2;C\n# x\n00:00:01>D \\\n 3 # y\n", lambda *a: ValueError(a))
+    assert [(c.lineno, c.time, c.name, c.args) for c in cmds] == [
+        (1, 0.0, "A", ("1",)), (2, 5.0, "B", ("2",)), (2, 5.0, "C", ()), (4, 5.0, "D", ("3",))]

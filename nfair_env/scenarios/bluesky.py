@@ -649,13 +649,10 @@ class _Reader:
                            "polygon's lat,lon pairs, got no arguments")
 
 
-def _spherical_mean(lat: np.ndarray, lon: np.ndarray) -> tuple[float, float]:
-    """The normalised mean of the points' unit vectors, as (lat, lon) degrees."""
-    la, lo = np.radians(lat), np.radians(lon)
-    v = np.array([np.mean(np.cos(la) * np.cos(lo)), np.mean(np.cos(la) * np.sin(lo)), np.mean(np.sin(la))])
-    if np.linalg.norm(v) < 1e-9:
-        raise ValueError("the positions surround the globe: pass ref=(lat, lon)")
-    return float(np.degrees(np.arctan2(v[2], np.hypot(v[0], v[1])))), float(np.degrees(np.arctan2(v[1], v[0])))
+def _mean_position(lat: np.ndarray, lon: np.ndarray) -> tuple[float, float]:
+    """(mean latitude, circular mean longitude) in degrees (right across the antimeridian)."""
+    lo = np.radians(lon)
+    return float(np.mean(lat)), float(np.degrees(np.arctan2(np.mean(np.sin(lo)), np.mean(np.cos(lo)))))
 
 
 def stretch_bound(rho: float, radius: float = R_EARTH) -> float:
@@ -695,7 +692,7 @@ def _shape_centre(shape: _Shape) -> tuple[float, float]:
     v = _vertex_list(shape)
     if shape.kind == "box":
         return 0.5 * (v[0, 0] + v[2, 0]), 0.5 * (v[0, 1] + v[2, 1])
-    return _spherical_mean(v[:, 0], v[:, 1])
+    return _mean_position(v[:, 0], v[:, 1])
 
 
 def _usable_types(types: list[str], z_lo: np.ndarray, z_hi: np.ndarray) -> tuple[list[str | None], list[str]]:
@@ -805,7 +802,7 @@ def _build(p: Path, rd: _Reader, ref, use_types, route_length, max_range, name, 
         area = WORKSPACE_SHAPE  # the exporter's workspace circle (written without AREA by default)
     shape = rd.shapes[area] if area is not None else None
     if ref is None:
-        ref = _shape_centre(shape) if shape is not None else _spherical_mean(lat_a, lon_a)
+        ref = _shape_centre(shape) if shape is not None else _mean_position(lat_a, lon_a)
     proj = Projection(float(ref[0]), float(ref[1]))
     # the projection's range: every position within max_range of the reference
     pts = [(a.lat, a.lon, a.line, "start") for a in ac]
@@ -916,9 +913,9 @@ def _build(p: Path, rd: _Reader, ref, use_types, route_length, max_range, name, 
     if np.any(out) and not ("u_min" in limits and "u_max" in limits):
         scale = u_des / lim_d["u_desired"]  # the generic jet's envelope, scaled to the aircraft's speed
         if "u_min" not in limits:
-            limits["u_min"] = np.where(out, np.minimum(lo, scale * lim_d["u_min"]), lo)
+            limits["u_min"] = np.where(out, scale * lim_d["u_min"], lo)
         if "u_max" not in limits:
-            limits["u_max"] = np.where(out, np.maximum(hi, scale * lim_d["u_max"]), hi)
+            limits["u_max"] = np.where(out, scale * lim_d["u_max"], hi)
         bad = [f"{ac[k].acid} {u_des[k] / BS_KT:.0f} kt TAS (line {ac[k].line})" for k in np.flatnonzero(out)]
         notes.append(f"{len(bad)} aircraft fly outside the frame's speed range ({lo.min() / BS_KT:.0f}-"
                      f"{hi.max() / BS_KT:.0f} kt TAS) and get their own (the generic jet's envelope scaled to "
