@@ -348,7 +348,7 @@ def test_reader_bluesky_syntax(tmp_path):
            "00:00:00.00>DEST KL2 51.5 , 4.0 ; ECHO done\n"
            "00:15:00.00>IC\n"
            "00:15:00.00>CRE KL3,B744,60,4,0,FL300,280\n")
-    with pytest.warns(UserWarning, match=r"SYMBOL \(line 2\), LABEL \(line 2\), ECHO \(line 6\)"):
+    with pytest.warns(UserWarning, match=r"SYMBOL \(line 2\), LABEL \(line 2\), ECHO \(line 6\), IC \(line 7"):
         sc = from_bluesky(_write(tmp_path, odd, "odd.scn"))
     assert sc.n_aircraft == 2  # KL3 comes after the IC (BlueSky restarts the file there)
     _assert_same_traffic(ref, sc, pos_atol=1e-9)
@@ -386,8 +386,8 @@ def test_reader_box_area_becomes_enclosing_cylinder(tmp_path):
     # an area below the traffic is widened to hold it (one warning)
     low = f"{T0}AREA 1.0,1.0,-1.0,-1.0,10000,10\n{T0}CRE A,A320,0.5,0.0,180,0,280\n{T0}ADDWPT A,-0.5,0.0,FL300\n"
     with pytest.warns(UserWarning, match=r"does not hold every start and destination: widened \(altitudes 10-10000 "
-                                         r"-> 0-30000 ft\)"):
-        sc3 = from_bluesky(_write(tmp_path, low, "low.scn"))
+                                         r"-> 0-30000 ft\)"), pytest.warns(UserWarning, match="enclosing"):
+        sc3 = from_bluesky(_write(tmp_path, low, "low.scn"), limits={"u_min": 100.0})
     assert (sc3.workspace.z_min, sc3.workspace.z_max) == pytest.approx((0.0, 30000 * FT))
 
 
@@ -399,7 +399,7 @@ def test_reader_own_speed_limits(tmp_path):
     text = (f"{T0}CRE SLOW,A320,52.0,4.0,0,FL100,180\n{T0}ADDWPT SLOW,52.5,4.0\n"
             f"{T0}CRE FAST,A320,52.0,4.5,0,FL300,450\n{T0}ADDWPT FAST,52.5,4.5\n"
             f"{T0}CRE OK,A320,52.0,5.0,0,FL300,280\n{T0}ADDWPT OK,52.5,5.0\n")
-    with pytest.warns(UserWarning, match=r"2 aircraft fly outside the frame's speed range .*SLOW .*\(line 1\), "
+    with pytest.warns(UserWarning, match=r"2 aircraft fly outside their speed range .*SLOW .*\(line 1\), "
                                          r"FAST .*\(line 3\)") as rec:
         sc = from_bluesky(_write(tmp_path, text))
     assert sum("speed range" in str(w.message) for w in rec) == 1
@@ -417,14 +417,14 @@ def test_reader_unknown_type_falls_back_to_generic_jet(tmp_path):
     pytest.importorskip("openap")
     from nfair_env.scenarios.defaults import ATC
 
-    text = (f"{T0}CRE A,A320,52.0,4.0,0,FL300,280\n{T0}ADDWPT A,52.5,4.0\n"
+    text = (f"{T0}CRE A,A320,52.0,4.0,0,FL300,M0.78\n{T0}ADDWPT A,52.5,4.0\n"
             f"{T0}CRE B,MATRIX,52.0,4.5,0,FL300,280\n{T0}ADDWPT B,52.5,4.5\n"
             f"{T0}CRE C,MATRIX,52.0,5.0,0,FL300,280\n{T0}ADDWPT C,52.5,5.0\n")
     with pytest.warns(UserWarning, match=r"generic jet .* stands in for: MATRIX \(not in OpenAP\)") as rec:
         sc = from_bluesky(_write(tmp_path, text), use_types=True)
     assert sum("stands in" in str(w.message) for w in rec) == 1
     assert sc.aircraft_type == ("A320", None, None)
-    assert sc.limits.omega_max[1] == ATC["limits"]["omega_max"] and sc.limits.u_max[2] == ATC["limits"]["u_max"]
+    assert sc.limits.omega_max[1] == ATC["limits"]["omega_max"] and sc.limits.u_min[2] == ATC["limits"]["u_min"]
 
 
 def test_reader_max_range_and_bound(tmp_path):
@@ -484,8 +484,13 @@ def test_timed_roundtrip(tmp_path):
 
     assert [parse_time(t) for t in stamps] == sorted(parse_time(t) for t in stamps)  # BlueSky's order
     back = _roundtrip(sc, tmp_path)
-    np.testing.assert_allclose(back.start_time, sc.start_time, rtol=0, atol=1e-9)
-    _assert_same_traffic(sc, back)
+    # the file lists the aircraft by entry time (stable): the read-back order
+    order = np.argsort(sc.start_time, kind="stable")
+    perm = {k: (np.asarray(v)[order].tolist() if isinstance(v, list) and len(v) == 8 else v) for k, v in data.items()}
+    perm["limits"] = {k: np.broadcast_to(v, (8,))[order].tolist() for k, v in data["limits"].items()}
+    expect = scenario_from_dict(perm)
+    np.testing.assert_allclose(back.start_time, expect.start_time, rtol=0, atol=1e-9)
+    _assert_same_traffic(expect, back)
     # untimed scenarios keep every line at t = 0
     plain = make_scenario("random_atc", np.random.default_rng(10004), n_aircraft=8)
     assert all(ln.startswith(T0) for ln in to_bluesky(plain).splitlines() if not ln.startswith("#"))

@@ -248,6 +248,8 @@ class Scenario:
             ICAO type designators (upper case) or None per aircraft. A record of what the
             limits were derived from (:mod:`nfair_env.aircraft`, done by the builder); the
             limits themselves are in ``limits``.
+        start_time: None (every aircraft flies from t = 0), or (N,) scheduled entry times
+            (time units, >= 0): aircraft i enters at ``start_time[i]``.
     """
 
     name: str
@@ -269,6 +271,7 @@ class Scenario:
     units: str = "normalised"
     description: str = ""
     aircraft_type: tuple[str | None, ...] | None = None
+    start_time: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         set_ = lambda k, v: object.__setattr__(self, k, v)  # noqa: E731
@@ -306,6 +309,8 @@ class Scenario:
         set_("arrival_heading_tol", require_real("arrival_heading_tol", self.arrival_heading_tol, min_value=0.0,
                                                  min_open=True, max_value=math.pi))
         set_("max_steps", require_int("max_steps", self.max_steps, min_value=1))
+        if self.start_time is not None:
+            set_("start_time", _as_array("start_time", self.start_time, n, min_value=0.0))
         self._check_physics()
 
     def _check_physics(self) -> None:
@@ -385,9 +390,9 @@ class Scenario:
                     if not math.isfinite(out[f.name][k]):
                         out[f.name].pop(k)
                 out[f.name]["center"] = list(v.center)
-            elif f.name == "aircraft_type":
-                if v is not None:  # omitted when untyped (files reject nulls)
-                    out[f.name] = list(v)
+            elif f.name in ("aircraft_type", "start_time"):
+                if v is not None:  # omitted when unset (files reject nulls)
+                    out[f.name] = list(v) if f.name == "aircraft_type" else v
             else:
                 out[f.name] = v
         return out

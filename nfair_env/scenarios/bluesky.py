@@ -10,6 +10,7 @@ nfair ATC-unit scenario as::
     00:00:00.00>CRE acid,type,lat,lon,hdg_deg,alt_ft,cas_kt           one per aircraft
     00:00:00.00>ADDWPT acid,lat,lon,alt_ft                            its goal, with altitude
     00:00:00.00>VNAV acid ON                                          follow the goal altitude
+    HH:MM:SS.ss>CRE ... / ADDWPT ... / VNAV ...                       a timed entry (start_time > 0)
 
 (plus per-aircraft ``ZONER r acid`` / ``ZONEDH dh acid`` lines where the zones differ
 between aircraft) in BlueSky's units: NM, ft, kt (calibrated airspeed, BlueSky's CRE
@@ -35,39 +36,59 @@ direction on the ground in both simulators (round-trip error ~1e-9 rad). Altitud
 (:mod:`nfair_env.atmosphere`). Printed precision: 1e-9 deg (0.1 mm), 1e-4 ft, 1e-5 kt,
 so a round trip reproduces positions to < 1e-4 m and speeds to < 1e-5 m/s.
 
-:func:`from_bluesky` reads the subset of ``.scn`` that describes such traffic:
+:func:`from_bluesky` reads the subset of ``.scn`` that describes such traffic, in BlueSky's
+own syntax (:mod:`nfair_env.scenarios.scn_syntax`: ``;``-separated commands, any
+``H:MM:SS[.ss]`` time prefix, commas and/or blanks, arguments left out). ``docs/bluesky.md``
+is the user's page; in short:
 
-* ``CRE``/``CREATE acid,type,lat,lon,hdg,alt,spd`` (all seven arguments; alt in ft or
-  ``FLnnn``; spd CAS in kt, or Mach if ``M``-prefixed or in (0.1, 1)) -> start, heading
-  and u_desired (= TAS at the start altitude).
+* ``CRE``/``CREATE acid,type,lat,lon[,hdg,alt,spd]`` (heading in deg true, a ``T`` suffix
+  allowed; alt in ft or ``FLnnn``, >= 0; spd CAS in kt, or Mach if ``M``-prefixed or in
+  (0.1, 1), > 0) -> start, heading and u_desired (= TAS at the start altitude). Left out:
+  BlueSky's 0 deg and 0 ft; a speed left out is the generic jet's desired speed (BlueSky's
+  0 kt does not fly), one warning. A CRE at t > 0 is a scheduled entry
+  (``Scenario.start_time``).
 * ``ADDWPT acid,lat,lon[,alt[,spd]]`` and ``DEST acid,lat,lon``: the goal is the DEST
   point if given, else the last waypoint; its altitude is the last altitude given along
-  the route (or the start's). Goal heading: the bearing of the route's last leg. Named
-  waypoints/airports need BlueSky's navigation database and are rejected. An aircraft
-  without either is an error unless ``route_length`` puts its goal ahead on its heading.
+  the route (or the start's). Goal heading: the bearing of the route's last leg. Without
+  either, the aircraft flies straight ahead on its heading's great circle the workspace's
+  diameter (or ``route_length``), one warning.
 * ``ZONER r [acid ...]``, ``ZONEDH dh [acid ...]`` -> sep_h, sep_v (global defaults then
   per-aircraft values); ``DTLOOK t`` -> lookahead (one value: nfair's lookahead is global).
-* ``CIRCLE name,lat,lon,r[,top,bottom]`` named by ``AREA name``, else the ``CIRCLE`` named
-  ``NFAIRWS`` (the exporter's) -> the workspace cylinder, and its centre is the
-  projection's reference point (unless ``ref`` is given). Without either: ``ref``, else the
-  mean of the start positions, and a workspace enclosing starts and goals with a 10 NM
-  margin.
+* The workspace: the area ``AREA`` names (a ``CIRCLE name,lat,lon,r[,top,bottom]``, a ``BOX``,
+  a ``POLY``/``POLYALT``, or ``AREA lat,lon,lat,lon[,top,bottom]``), else the ``CIRCLE``
+  named ``NFAIRWS`` (the exporter's); its centre is the projection's reference point
+  (unless ``ref`` is given). A box or polygon becomes the cylinder about its centre that
+  holds its edges (one warning). Without an area: ``ref``, else the mean start position,
+  and a workspace holding the starts and destinations with a 10 NM margin. An area that
+  does not hold the traffic is widened to hold it (one warning).
+* Speeds outside the frame's (or, with ``use_types``, the type's) speed range: that
+  aircraft gets the generic jet's envelope scaled to its speed (one warning); a type
+  OpenAP lacks falls back to the generic jet (one warning).
+* ``LNAV``/``VNAV`` (autopilot modes, implied by nfair's goal seeking) are accepted
+  silently; ``IC`` without a file (BlueSky reloads the file there) ends the reading.
+
+Errors (``ValueError`` naming the file, the line and the command): traffic from ``SYN``,
+``MCRE``, ``CRECONFS``, ``PCALL``/``CALL``/``IC file``, ``TRAFGEN`` or a PCALL procedure
+(``%0``); named positions, waypoints and airports (BlueSky's navigation database);
+stationary aircraft (speed 0); negative altitudes; magnetic headings; positions beyond
+``max_range`` (default 500 NM) from the reference, where the flat plane's error exceeds
+:func:`stretch_bound` (0.35% at 500 NM); a malformed line; an unknown aircraft. Every
+other command (display, simulation control, resolution settings, ...) is ignored with one
+``UserWarning`` listing them with their line numbers; settings given at t > 0 and route
+commands given after an aircraft's CRE are applied from the start (one warning).
 
 ``AREA`` is not written by default: in BlueSky 1.1.1 an AREA that names a CIRCLE raises at
 the first simulation step (``shapes.Circle.checkInside`` passes the aircraft arrays to the
 compiled scalar ``geo.kwikdist``: "SystemError: <built-in function kwikdist> returned a
 result with an exception set"; seen with numpy 2.3.5 and 2.4.6). ``area=True`` writes it
-for BlueSky versions without that bug.
-* ``LNAV``/``VNAV`` (autopilot modes, implied by nfair's goal seeking) are accepted silently.
+for BlueSky versions without that bug. A timed scenario (``start_time``) is written with
+each aircraft's lines at its entry time, in time order (BlueSky runs a file's lines in
+order).
 
-Every other command (display, simulation control, resolution settings, ...) is ignored
-with one ``UserWarning`` that lists them with their line numbers. Traffic commands at a
-time > 0 (nfair scenarios start all aircraft at t = 0), a malformed line, or a reference
-to an unknown aircraft raise ``ValueError`` naming the file, the line number and the
-command. Not representable in nfair's Scenario and so not round-tripped: a goal heading
-other than the last leg's bearing, intermediate waypoints (only the goal is kept),
-nfair-only fields (dt, max_steps, target/arrival radii, sensing radius: the ATC defaults,
-or ``overrides``), and, unless ``use_types=True``, the aircraft types' limits.
+Not representable in nfair's Scenario and so not round-tripped: a goal heading other than
+the last leg's bearing, intermediate waypoints (only the goal is kept), nfair-only fields
+(dt, max_steps, target/arrival radii, sensing radius: the ATC defaults, or ``overrides``),
+and, unless ``use_types=True``, the aircraft types' limits.
 """
 
 from __future__ import annotations
@@ -471,7 +492,8 @@ class _Reader:
                            "scenario calls with PCALL, not traffic nfair can read on its own")
         if name == "IC" and not any(args):  # IC alone reloads this file: BlueSky starts over
             self.stopped = True
-            self.late.append(f"IC (line {c.lineno}, t = {c.time:g} s: restarts the file; read up to it)")
+            self.ignored.append(f"IC (line {c.lineno}, t = {c.time:g} s: BlueSky restarts the file there; the "
+                                "lines after it are not read)")
             return
         if name in _GENERATORS:
             raise self.err(c.lineno, name, f"the traffic comes from {_GENERATORS[name]}, which nfair does not read "
@@ -917,9 +939,9 @@ def _build(p: Path, rd: _Reader, ref, use_types, route_length, max_range, name, 
         if "u_max" not in limits:
             limits["u_max"] = np.where(out, scale * lim_d["u_max"], hi)
         bad = [f"{ac[k].acid} {u_des[k] / BS_KT:.0f} kt TAS (line {ac[k].line})" for k in np.flatnonzero(out)]
-        notes.append(f"{len(bad)} aircraft fly outside the frame's speed range ({lo.min() / BS_KT:.0f}-"
-                     f"{hi.max() / BS_KT:.0f} kt TAS) and get their own (the generic jet's envelope scaled to "
-                     f"their speed): {_warn_list(bad)}")
+        notes.append(f"{len(bad)} aircraft fly outside their speed range (the generic jet's "
+                     f"{lim_d['u_min'] / BS_KT:.0f}-{lim_d['u_max'] / BS_KT:.0f} kt TAS{', or their type' if use_types else ''}"
+                     f"'s) and get their own, the generic jet's envelope scaled to their speed: {_warn_list(bad)}")
     try:
         return build_scenario(name or p.stem, start, goal, "si", workspace, max_steps, start_heading=phi,
                               goal_heading=goal_heading, limits=limits,

@@ -37,6 +37,8 @@ _SCENARIO_KEYS = {
 
 #: Options a scenario family passes on to :func:`build_scenario` (besides its own).
 FAMILY_OVERRIDES = _SCENARIO_KEYS | {"limits", "start_heading", "goal_heading"}
+#: Fields of timed scenarios (files and the flow family give them; other families do not).
+_SCENARIO_KEYS = _SCENARIO_KEYS | {"start_time"}
 
 
 def check_overrides(family: str, overrides: dict[str, Any]) -> dict[str, Any]:
