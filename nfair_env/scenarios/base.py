@@ -364,9 +364,16 @@ class Scenario:
             raise InputError("goal_pos", f"goal_pos: aircraft {k}'s start {what}; a goal must lie farther than "
                                          f"arrival_radius + one substep of flight ({reach[k]:.6g}) from the start, "
                                          "or the aircraft arrives at once")
-        for key, pos, what in (("start_pos", self.start_pos, "start in collision"),
-                               ("goal_pos", self.goal_pos, "have goals closer than r_i + r_j (both cannot arrive)")):
-            hit = first_contact(pos, lim.radius)
+        checks = [("start_pos", self.start_pos, lim.radius, "start in collision"),
+                  ("goal_pos", self.goal_pos, lim.radius, "have goals closer than r_i + r_j (both cannot arrive)")]
+        if self.start_time is not None:
+            # flights enter and leave at different times: only those flying at t = 0 can touch
+            first = np.flatnonzero(self.start_time == 0.0)
+            checks = [("start_pos", self.start_pos[first], lim.radius[first], "start in collision")]
+        for key, pos, radius, what in checks:
+            hit = first_contact(pos, radius)
+            if hit is not None and self.start_time is not None:
+                hit = (int(first[hit[0]]), int(first[hit[1]])) + hit[2:]
             if hit is not None:
                 i, j, d, c = hit
                 raise InputError(key, f"{key}: aircraft {i} and {j} {what} (distance {d:.6g} <= r_i + r_j = {c:.6g})")
