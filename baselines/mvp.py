@@ -50,6 +50,7 @@ import numpy as np
 
 from nfair_env.conflicts import ConflictResult, detect
 from nfair_env.dynamics import clip_controls, controls_to_actions, wrap_angle
+from nfair_env.sim.kernels import BOUNDARY_TOL, on_vertical_boundary
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.units import SEP_H_ENROUTE_M
 
@@ -85,9 +86,6 @@ BOUNCE_ANGLE = math.radians(30.0)
 _VSACT_FACTOR = 1.2
 #: Relative floor on the times MVP divides by (x lookahead).
 _T_FLOOR_REL = 1e-9
-#: Default relative tolerance of the policy's vertical-boundary test (a level pair with
-#: ``|dz| >= H (1 - BOUNDARY_TOL)`` is separated): FL spacings in metres miss 1000 ft by ~1e-15.
-BOUNDARY_TOL = 1e-9
 #: BlueSky's timesolveV for aircraft without a conflict pair (s): the #660 quirk (compat only).
 _BLUESKY_NO_SOLVE_T = 1e9
 
@@ -331,27 +329,6 @@ def resolve(
 # ----------------------------------------------------------------------------------------
 # The policy layer's rules (pure functions; BlueSky's resolve math above is untouched)
 # ----------------------------------------------------------------------------------------
-def on_vertical_boundary(dz: np.ndarray, dvs: np.ndarray, hpz: np.ndarray | float, lookahead: np.ndarray | float,
-                         tol: float = BOUNDARY_TOL) -> np.ndarray:
-    """(M,) bool: level pairs sitting on (or outside) the vertical boundary of their zone.
-
-    A pair is level when its relative vertical speed moves it by at most ``tol * H`` over the
-    lookahead (``|dvs| T <= tol H``), and on the boundary when ``|dz| >= H (1 - tol)``. Such a
-    pair is vertically separated, whatever rounding put its altitudes in metres: FL300 - FL290
-    is 304.7999999999993 m < 304.8 m, which exact detection (and BlueSky's, issue #345) reads
-    as a loss of vertical separation that lasts forever, so a conflict whenever the two only
-    cross horizontally.
-
-    Args:
-        dz: (M,) relative altitudes z_j - z_i; dvs: (M,) relative vertical speeds.
-        hpz: the pairs' zone half-heights (no margin), scalar or (M,).
-        lookahead: scalar or (M,) detection lookahead (time units).
-        tol: relative tolerance >= 0 (0: nothing is on the boundary but ``|dz| >= H``).
-    """
-    h = np.asarray(hpz, dtype=np.float64)
-    return (np.abs(dvs) * lookahead <= tol * h) & (np.abs(dz) >= h * (1.0 - tol))
-
-
 def split_level_pairs(pair_dv_z: np.ndarray, dz: np.ndarray, own: np.ndarray, intruder: np.ndarray) -> np.ndarray:
     """(M,) the vertical MVP component of level pairs, re-signed so the pair splits (#661 fix).
 

@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .sim.kernels import in_los
+
 #: Normalised separations at or above this are not tracked (reported min is capped here).
 SEPARATION_CAP = 10.0
 
@@ -172,7 +174,7 @@ class MetricsAccumulator:
         """One substep of copy ``b`` (sparse path): pairs (i < j) of flying aircraft with s < SEPARATION_CAP."""
         if s.size:
             self.min_sep[b] = min(self.min_sep[b], float(s.min()))
-        los = s < 1.0
+        los = in_los(s)
         keys = (i[los].astype(np.int64) * self.n + j[los]).astype(np.int64)
         if keys.size:
             self.los_count[b] += int(np.count_nonzero(~np.isin(keys, self.los_keys[b], assume_unique=True)))

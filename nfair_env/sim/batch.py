@@ -652,7 +652,7 @@ class Simulator:
             np.copyto(sm, s, where=ok)
         self._rel = (rxy, rz, dh, s)
         smin = np.minimum.reduce(sm.reshape(b, -1), axis=1)
-        if _cnz(smin < 1.0):
+        if _cnz(in_los(smin)):
             los = in_los(sm)
             self.metrics.add_separation_dense(smin, los, dt)
             los_any = np.logical_or.reduce(los, axis=2)
@@ -685,7 +685,7 @@ class Simulator:
             sep = pair_separation(pos, sb.sep_h[b, act], sb.sep_v[b, act], SEPARATION_CAP)
             pi, pj = act[sep.pairs[:, 0]], act[sep.pairs[:, 1]]
             mt.add_separation_sparse(b, pi, pj, sep.norm_sep, dt)
-            los = sep.norm_sep < 1.0
+            los = in_los(sep.norm_sep)
             in_los_any[b, pi[los]] = True
             in_los_any[b, pj[los]] = True
             cp = act[collisions(pos, sb.limits.radius[b, act])]
@@ -748,7 +748,7 @@ class Simulator:
                 d = pos - p
                 s = normalised_separation(horizontal_distance(d[:, 0], d[:, 1]), d[:, 2],
                                           pair_zone(sh, sc.sep_h[f]), pair_zone(sv, sc.sep_v[f]))
-                if s.size and float(s.min()) < 1.0:
+                if s.size and in_los(float(s.min())):
                     continue  # its entry is inside a protected zone: it waits
             if not free:
                 if not clog.capacity_waited[f]:

@@ -10,8 +10,9 @@ point (``goal_pos``), leaves the workspace, collides or the episode ends, and fr
   zone (normalised separation < 1), or that finds no free slot, waits and is counted;
 * one record per flight (:class:`FlightRecord` fields, as arrays over the flights);
 * pair events counted the field's way (TU Delft's BlueSky studies): onsets of predicted
-  conflicts (BlueSky's state-based detection within the scenario's lookahead), of losses
-  of separation and of NMACs (500 ft horizontally and 100 ft vertically), each pair of
+  conflicts (BlueSky's state-based detection within the scenario's lookahead, less level
+  pairs one vertical minimum apart: :func:`~nfair_env.sim.kernels.on_vertical_boundary`), of
+  losses of separation (:func:`~nfair_env.sim.kernels.in_los`) and of NMACs (500 ft horizontally and 100 ft vertically), each pair of
   flights counted once per onset, from the scenario's :class:`FlowSpec` warm-up on and where
   the pair's midpoint lies inside the logging area; flight hours inside the logging area.
 
@@ -28,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from ..units import FT, NM
-from .kernels import horizontal_distance, normalised_separation, pair_zone
+from .kernels import horizontal_distance, in_los, normalised_separation, on_vertical_boundary, pair_zone
 
 #: NMAC: horizontal and vertical distance below which a pair is a near mid-air collision (m).
 NMAC_H = 500 * FT
@@ -207,9 +208,23 @@ class FlightLog:
             for k in log.prev:
                 log.prev[k] = np.zeros(0, np.int64)
             return
-        res = detect(p, vel[act], sep_h[act], sep_v[act], lookahead)
+        v = vel[act]
+        shl, svl = sep_h[act], sep_v[act]
+        res = detect(p, v, shl, svl, lookahead)
+        # level pairs one vertical minimum apart are separated (kernels.BOUNDARY_TOL)
+        cp = res.conflict_pairs
+        if cp.shape[0]:
+            off = on_vertical_boundary(p[cp[:, 1], 2] - p[cp[:, 0], 2], v[cp[:, 1], 2] - v[cp[:, 0], 2],
+                                       pair_zone(svl[cp[:, 0]], svl[cp[:, 1]]), lookahead)
+            cp = cp[~off]
+        lp = res.los_pairs
+        if lp.shape[0]:
+            d = p[lp[:, 1]] - p[lp[:, 0]]
+            s_l = normalised_separation(horizontal_distance(d[:, 0], d[:, 1]), d[:, 2],
+                                        pair_zone(shl[lp[:, 0]], shl[lp[:, 1]]), pair_zone(svl[lp[:, 0]], svl[lp[:, 1]]))
+            lp = lp[in_los(s_l)]
         f_n = log.n_flights
-        for kind, pairs in (("conflict", res.conflict_pairs), ("los", res.los_pairs)):
+        for kind, pairs in (("conflict", cp), ("los", lp)):
             keys, i, j = self._keys(pairs, fl, f_n)
             new = ~np.isin(keys, log.prev[kind], assume_unique=True)
             log.prev[kind] = np.sort(keys)
@@ -234,7 +249,7 @@ class FlightLog:
                 np.add.at(log.conflicts_f, np.concatenate([i[new], j[new]]), 1)
             if mid_in is not None:
                 log.events[kind] += int(np.count_nonzero(new & mid_in))
-        if not res.los_pairs.shape[0]:
+        if not lp.shape[0]:
             log.prev["nmac"] = np.zeros(0, np.int64)
 
     @staticmethod

@@ -46,9 +46,41 @@ def normalised_separation(dh: np.ndarray, dz: np.ndarray, sep_h: np.ndarray, sep
     return np.maximum(out, t, out=out)
 
 
+#: Relative tolerance of a zone's boundary. Flight levels in metres are not exact: FL300 -
+#: FL290 is 304.7999999999993 m, a hair inside a 304.8 m (1000 ft) zone, so an exact test reads
+#: two level aircraft one vertical minimum apart as a loss of separation for as long as they
+#: overlap horizontally (BlueSky issue #345 has the same artefact). Pairs within this fraction
+#: of the boundary count as separated.
+BOUNDARY_TOL = 1e-9
+#: Normalised separation below which a pair is in LoS: ``1 - BOUNDARY_TOL``.
+LOS_BELOW = 1.0 - BOUNDARY_TOL
+
+
 def in_los(norm_sep: np.ndarray) -> np.ndarray:
-    """(...,) bool: loss of separation, ``s < 1`` (strict, as BlueSky)."""
-    return norm_sep < 1.0
+    """(...,) bool: loss of separation, ``s < 1 - BOUNDARY_TOL`` (BlueSky's strict ``s < 1``, less
+    the rounding of flight levels in metres: :data:`BOUNDARY_TOL`)."""
+    return norm_sep < LOS_BELOW
+
+
+def on_vertical_boundary(dz: np.ndarray, dvs: np.ndarray, hpz: np.ndarray | float, lookahead: np.ndarray | float,
+                         tol: float = BOUNDARY_TOL) -> np.ndarray:
+    """(M,) bool: level pairs sitting on (or outside) the vertical boundary of their zone.
+
+    A pair is level when its relative vertical speed moves it by at most ``tol * H`` over the
+    lookahead (``|dvs| T <= tol H``), and on the boundary when ``|dz| >= H (1 - tol)``. Such a
+    pair is vertically separated, whatever rounding put its altitudes in metres
+    (:data:`BOUNDARY_TOL`); exact state-based detection (and BlueSky's, issue #345) reads it as
+    a loss of vertical separation that lasts forever, so a conflict whenever the two only cross
+    horizontally.
+
+    Args:
+        dz: (M,) relative altitudes z_j - z_i; dvs: (M,) relative vertical speeds.
+        hpz: the pairs' zone half-heights (no margin), scalar or (M,).
+        lookahead: scalar or (M,) detection lookahead (time units).
+        tol: relative tolerance >= 0 (0: nothing is on the boundary but ``|dz| >= H``).
+    """
+    h = np.asarray(hpz, dtype=np.float64)
+    return (np.abs(dvs) * lookahead <= tol * h) & (np.abs(dz) >= h * (1.0 - tol))
 
 
 def in_collision(dh: np.ndarray, dz: np.ndarray, contact: np.ndarray) -> np.ndarray:
