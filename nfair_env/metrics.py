@@ -11,6 +11,8 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from .sim.kernels import in_los
+
 #: Normalised separations at or above this are not tracked (reported min is capped here).
 SEPARATION_CAP = 10.0
 
@@ -72,14 +74,20 @@ class EpisodeMetrics:
     #: mean over all aircraft of path_efficiency, a non-arrived aircraft counting 0 (so arrival
     #: and straightness cannot be traded unseen; = mean_path_efficiency * arrival_rate)
     system_path_efficiency: float | None = field(default=None)
+    #: timed traffic (flows) only: the flow metrics and per-flight records
+    #: (:meth:`nfair_env.sim.flights.FlightLog.summary`); None otherwise
+    flow: dict | None = field(default=None)
 
     def to_dict(self) -> dict:
         """Plain JSON-serialisable dict."""
-        return asdict(self)
+        out = asdict(self)
+        if out["flow"] is None:  # untimed traffic: the record as before flows existed
+            del out["flow"]
+        return out
 
     def summary(self) -> dict[str, float | int | None]:
         """The scalar fields only (what tables and scoreboards show)."""
-        return {k: v for k, v in self.to_dict().items() if not isinstance(v, list)}
+        return {k: v for k, v in self.to_dict().items() if k != "flow" and not isinstance(v, list)}
 
 
 class MetricsAccumulator:
@@ -166,7 +174,7 @@ class MetricsAccumulator:
         """One substep of copy ``b`` (sparse path): pairs (i < j) of flying aircraft with s < SEPARATION_CAP."""
         if s.size:
             self.min_sep[b] = min(self.min_sep[b], float(s.min()))
-        los = s < 1.0
+        los = in_los(s)
         keys = (i[los].astype(np.int64) * self.n + j[los]).astype(np.int64)
         if keys.size:
             self.los_count[b] += int(np.count_nonzero(~np.isin(keys, self.los_keys[b], assume_unique=True)))
