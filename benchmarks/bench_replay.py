@@ -147,8 +147,8 @@ def main() -> None:
     if args.html:
         _print_browser(Path(args.html))
         return
-    from nfair_env.replay import DEFAULT_FRAME_BUDGET, replay_data, build_html
     from nfair_env.fileio import write_text_atomic
+    from nfair_env.replay import DEFAULT_FRAME_BUDGET, build_html, replay_data
 
     t0 = time.perf_counter()
     hist, fid, goal = synthetic_flows(args.slots, args.seconds)

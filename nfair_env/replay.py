@@ -41,18 +41,34 @@ import base64
 import json
 import math
 import zlib
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from .conflicts import detect, pair_separation
 from .fileio import write_text_atomic
-from .sim.kernels import DENSE_MAX_N, horizontal_distance, in_los, normalised_separation, pair_zone
+from .sim.kernels import (
+    DENSE_MAX_N,
+    horizontal_distance,
+    in_los,
+    normalised_separation,
+    pair_zone,
+)
 from .units import DEG, FL, FPM, KT, NM
 
-__all__ = ["write_html", "replay_data", "build_html", "decode_array", "los_events", "select_rows",
-           "NOT_FLYING", "DEFAULT_FRAME_BUDGET", "OVERLAY_KINDS"]
+__all__ = [
+    "DEFAULT_FRAME_BUDGET",
+    "NOT_FLYING",
+    "OVERLAY_KINDS",
+    "build_html",
+    "decode_array",
+    "los_events",
+    "replay_data",
+    "select_rows",
+    "write_html",
+]
 
 #: The int16 value of x in a slot that is not flying at a frame.
 NOT_FLYING = -32768
@@ -72,7 +88,7 @@ _REQUIRED = ("t", "pos", "heading", "u", "w", "active")
 def _history_arrays(history: Mapping[str, Any]) -> dict[str, np.ndarray]:
     """The history's arrays, checked: t (T,), pos (T, N, 3), heading/u/w (T, N), active (T, N)."""
     if not isinstance(history, Mapping):
-        raise ValueError(f"history must be a dict of arrays (env.history), got {type(history).__name__}")
+        raise ValueError(f"history must be a dict of arrays (env.history), got {type(history).__name__}")  # noqa: TRY004
     missing = [k for k in _REQUIRED if k not in history]
     if missing:
         raise ValueError(f"history lacks {missing}; it needs {list(_REQUIRED)} (env.history)")
@@ -149,7 +165,8 @@ def los_events(pos: np.ndarray, fly: np.ndarray, sep_h: np.ndarray, sep_v: np.nd
 
     Args:
         pos: (T, N, 3) positions (length units). fly: (T, N) bool.
-        sep_h, sep_v: (N,) protected-zone radius and half-height (a pair uses the larger).
+        sep_h, sep_v: (N,) or (T, N) (per row: the flight in each slot) protected-zone radius
+            and half-height (a pair uses the larger).
 
     Returns:
         (K, 3) int64, sorted by row, then i, then j.
@@ -158,13 +175,19 @@ def los_events(pos: np.ndarray, fly: np.ndarray, sep_h: np.ndarray, sep_v: np.nd
     out = []
     if n < 2:
         return np.zeros((0, 3), np.int64)
+    per_row = np.ndim(sep_h) == 2
     if n <= DENSE_MAX_N:  # dense (rows, N, N) chunks: the simulator's dense formula
-        zh = pair_zone(sep_h[:, None], sep_h[None, :])
-        zv = pair_zone(sep_v[:, None], sep_v[None, :])
+        if not per_row:
+            zh = pair_zone(sep_h[:, None], sep_h[None, :])
+            zv = pair_zone(sep_v[:, None], sep_v[None, :])
         upper = np.triu(np.ones((n, n), bool), 1)
         rows = max(1, _DENSE_CHUNK // (n * n))
         for a in range(0, t_, rows):  # bounded: ceil(T / rows) chunks
             p = pos[a:a + rows]
+            if per_row:
+                sh, sv = sep_h[a:a + rows], sep_v[a:a + rows]
+                zh = pair_zone(sh[:, :, None], sh[:, None, :])
+                zv = pair_zone(sv[:, :, None], sv[:, None, :])
             d = p[:, None, :, :] - p[:, :, None, :]  # [r, i, j] = q_j - q_i
             s = normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], zh, zv)
             f = fly[a:a + rows]
@@ -176,9 +199,11 @@ def los_events(pos: np.ndarray, fly: np.ndarray, sep_h: np.ndarray, sep_v: np.nd
             act = np.flatnonzero(fly[r])
             if act.size < 2:
                 continue
-            sep = pair_separation(pos[r, act], sep_h[act], sep_v[act], 1.0)
-            if sep.n_pairs:
-                pr = act[sep.pairs]
+            sh, sv = (sep_h[r], sep_v[r]) if per_row else (sep_h, sep_v)
+            sep = pair_separation(pos[r, act], sh[act], sv[act], 1.0)
+            los = in_los(sep.norm_sep)  # s < 1 - BOUNDARY_TOL, as the simulator
+            if np.any(los):
+                pr = act[sep.pairs[los]]
                 out.append(np.concatenate([np.full((pr.shape[0], 1), r), pr], axis=1))
     if not out:
         return np.zeros((0, 3), np.int64)
@@ -215,7 +240,8 @@ def _frame_flags(h: dict[str, np.ndarray], fly: np.ndarray, rows: np.ndarray, se
             continue
         hd, u = h["heading"][r, act], h["u"][r, act]
         vel = np.stack([u * np.cos(hd), u * np.sin(hd), h["w"][r, act]], axis=-1)
-        res = detect(h["pos"][r, act], vel, sep_h[act], sep_v[act], lookahead)
+        sh, sv = (sep_h[r], sep_v[r]) if sep_h.ndim == 2 else (sep_h, sep_v)
+        res = detect(h["pos"][r, act], vel, sh[act], sv[act], lookahead)
         if res.n_conflicts:
             pr = act[res.conflict_pairs]
             if res.n_los:
@@ -319,8 +345,12 @@ def replay_data(
             resolution velocity change, NF's field direction), 0 where there is none.
         overlay_label: its name in the page. overlay_kind: one of :data:`OVERLAY_KINDS`.
         flight_id: optional (T, N) int, the flight in each slot (-1: empty), for slots reused
-            by continuous traffic; labels follow it. Default: slot s is flight s throughout.
-        goal: optional goals, (N, 3) or (T, N, 3) (length units); default ``scenario.goal_pos``.
+            by continuous traffic; labels follow it. Default: ``history["flight"]`` (timed
+            scenarios record it), else slot s is flight s throughout. For a timed scenario
+            (``scenario.is_timed``, or per-aircraft arrays longer than the slots) the scenario's
+            arrays are per flight: each slot takes its flight's zone, goal and type.
+        goal: optional goals, (N, 3) or (T, N, 3) (length units); default ``scenario.goal_pos``
+            (of each slot's flight for a timed scenario).
         title: page title (default: the scenario's name).
         frame_budget: aircraft-frames kept (frames x slots) (:func:`select_rows`).
         max_frames: optional cap on the frames kept.
@@ -336,17 +366,32 @@ def replay_data(
     """
     h = _history_arrays(history)
     t_, n = h["active"].shape
-    sep_h = np.broadcast_to(np.asarray(scenario.sep_h, float), (n,)).copy()
-    sep_v = np.broadcast_to(np.asarray(scenario.sep_v, float), (n,)).copy()
     look = float(scenario.lookahead if lookahead is None else lookahead)
     if not (math.isfinite(look) and look > 0):
         raise ValueError(f"lookahead must be finite and > 0, got {lookahead!r}")
     if overlay_kind not in OVERLAY_KINDS:
         raise ValueError(f"overlay_kind must be one of {OVERLAY_KINDS}, got {overlay_kind!r}")
     ov = _optional("policy_overlay", policy_overlay, (t_, n, 2), np.float64)
+    if flight_id is None and "flight" in history:  # timed traffic: the simulator records the flights
+        flight_id = history["flight"]
     fid = _optional("flight_id", flight_id, (t_, n), np.int64)
+    sh_a = np.asarray(scenario.sep_h, float).reshape(-1)
+    sv_a = np.asarray(scenario.sep_v, float).reshape(-1)
+    # a timed scenario lists flights, not slots: each slot takes its flight's zone and goal
+    per_flight = fid is not None and (bool(getattr(scenario, "is_timed", False)) or sh_a.shape[0] != n)
+    if per_flight:
+        if fid.max(initial=-1) >= sh_a.shape[0]:
+            raise ValueError(f"flight_id must be < the scenario's {sh_a.shape[0]} flights, got {int(fid.max())}")
+        f0 = np.maximum(fid, 0)
+        sep_h, sep_v = sh_a[f0], sv_a[f0]  # (T, N)
+    else:
+        if sh_a.shape[0] not in (1, n):
+            raise ValueError(f"scenario.sep_h must have one value per slot ({n}), got {sh_a.shape[0]}")
+        sep_h = np.broadcast_to(sh_a, (n,)).copy()
+        sep_v = np.broadcast_to(sv_a, (n,)).copy()
     if goal is None:
-        g = np.broadcast_to(np.asarray(scenario.goal_pos, float), (n, 3))
+        gp = np.asarray(scenario.goal_pos, float)
+        g = gp[np.maximum(fid, 0)] if per_flight else np.broadcast_to(gp, (n, 3))
     else:
         g = np.asarray(goal, float)
         if g.shape not in ((n, 3), (t_, n, 3)) or not np.isfinite(g).all():
@@ -400,7 +445,8 @@ def replay_data(
 
     ws = scenario.workspace
     types = getattr(scenario, "aircraft_type", None)
-    n_flights = int(fid.max()) + 1 if fid is not None and fid.size and fid.max() >= 0 else n
+    n_flights = (sh_a.shape[0] if per_flight else int(fid.max()) + 1 if fid is not None and fid.max(initial=-1) >= 0
+                 else n)
     meta = {
         "format": 1,
         "title": title or str(scenario.name),
@@ -416,14 +462,15 @@ def replay_data(
         "quant": {"cx": float(cx), "cy": float(cy), "cz": float(cz), "xy": qxy, "z": qz, "heading": qh, "u": qu,
                   "w": qw, "overlay": qo},
         "extent": {"lo": lo.tolist(), "hi": hi.tolist()},
-        "sep_h": sep_h.tolist(),
-        "sep_v": sep_v.tolist(),
+        "sep_h": (sh_a if per_flight else sep_h).tolist(),
+        "sep_v": (sv_a if per_flight else sep_v).tolist(),
+        "per_flight": per_flight,
         "lookahead": look,
         "workspace": {"shape": ws.shape, "center": list(ws.center), "radius": float(ws.radius),
                       "z_min": float(ws.z_min) if math.isfinite(ws.z_min) else None,
                       "z_max": float(ws.z_max) if math.isfinite(ws.z_max) else None},
         "labels": labels,
-        "aircraft_type": list(types) if types is not None and fid is None else None,
+        "aircraft_type": list(types) if types is not None and (per_flight or fid is None) else None,
         "has_flight_id": fid is not None,
         "n_flights": n_flights,
         "overlay": None if ov is None else {"label": str(overlay_label), "kind": overlay_kind},

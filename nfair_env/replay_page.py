@@ -159,6 +159,12 @@ function frameAt(t) {
   return lo;
 }
 function flightOf(s, k) { return A.flight ? A.flight[s * F + k] : s; }
+function sepH(s, k) { return meta.per_flight ? meta.sep_h[Math.max(0, flightOf(s, k))] : meta.sep_h[s]; }
+function sepV(s, k) { return meta.per_flight ? meta.sep_v[Math.max(0, flightOf(s, k))] : meta.sep_v[s]; }
+function typeOf(s, k) {
+  if (!meta.aircraft_type) return null;
+  return meta.per_flight ? meta.aircraft_type[Math.max(0, flightOf(s, k))] : meta.aircraft_type[s];
+}
 function labelOf(s, k) {
   if (A.flight) { var f = flightOf(s, k); return f >= 0 ? 'F' + f : '-'; }
   return meta.labels ? meta.labels[s] : 'AC' + s;
@@ -308,7 +314,7 @@ function drawTop(S) {
       if (!groups[g].length) continue;
       c.beginPath();
       groups[g].forEach(function (s) {
-        var r = meta.sep_h[s] * sc;
+        var r = sepH(s, S.k) * sc;
         if (r < 1.5) return;
         c.moveTo(sx(S.x[s]) + r, sy(S.y[s])); c.arc(sx(S.x[s]), sy(S.y[s]), r, 0, 2 * Math.PI);
       });
@@ -416,7 +422,7 @@ function drawSide(S) {
     var zp = new Path2D(), pp = new Path2D(), any = false;
     for (s = 0; s < N; s++) if (S.vis[s] && (s === selected ? 4 : S.status[s]) === g) {
       any = true;
-      var x = ssx(S.x[s]), y0 = ssy(S.z[s]), hw = meta.sep_h[s] * xs, hh = meta.sep_v[s] * zs;
+      var x = ssx(S.x[s]), y0 = ssy(S.z[s]), hw = sepH(s, S.k) * xs, hh = sepV(s, S.k) * zs;
       zp.rect(x - hw, y0 - hh, 2 * hw, 2 * hh);
       pp.rect(x - 2.5, y0 - 2.5, 5, 5);
     }
@@ -452,7 +458,7 @@ function updateText(S) {
     return o.length ? esc(o.join(', ')) : '-';
   };
   var h = row('id', esc(labelOf(s, S.k))) + row('slot', s);
-  if (meta.aircraft_type && meta.aircraft_type[s]) h += row('type', esc(meta.aircraft_type[s]));
+  if (typeOf(s, S.k)) h += row('type', esc(typeOf(s, S.k)));
   h += row(U.si ? 'flight level' : 'altitude', fmtAlt(S.z[s]));
   h += row('speed', fmtSpeed(S.u[s]));
   h += row(U.si ? 'track' : 'heading', track(S.h[s]) + ' deg');

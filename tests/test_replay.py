@@ -24,8 +24,15 @@ import pytest
 
 import nfair_env
 from nfair_env.conflicts import detect, normalised_separation
-from nfair_env.replay import (NOT_FLYING, build_html, decode_array, flying_mask, los_events, replay_data,
-                              select_rows, write_html)
+from nfair_env.replay import (
+    NOT_FLYING,
+    decode_array,
+    flying_mask,
+    los_events,
+    replay_data,
+    select_rows,
+    write_html,
+)
 from training.cli import main
 
 REPO = Path(__file__).resolve().parents[1]
@@ -144,7 +151,7 @@ def test_select_rows():
     r = select_rows(7201, 500, frame_budget=1_000_000)
     assert r[0] == 0 and r[-1] == 7200 and r.shape[0] * 500 <= 1_000_000 + 500 and np.all(np.diff(r)[:-1] == 4)
     assert select_rows(101, 1, max_frames=11).tolist() == list(range(0, 101, 10))
-    for bad in (dict(frame_budget=0), dict(max_frames=1)):
+    for bad in ({"frame_budget": 0}, {"max_frames": 1}):
         with pytest.raises(ValueError):
             select_rows(10, 2, **bad)
 
@@ -280,7 +287,7 @@ def browser():
 
 @pytest.fixture(scope="module")
 def page(browser, los_episode, tmp_path_factory):
-    hist, sc, m = los_episode
+    hist, sc, _ = los_episode
     path = write_html(hist, sc, tmp_path_factory.mktemp("replay") / "replay.html", title="direct, random_atc")
     browser.get(path.as_uri())
     browser.execute_async_script("var done = arguments[0]; window.nfairReplay.loaded.then(function () { done(); });")
@@ -327,7 +334,7 @@ def test_los_pair_is_drawn_red(page, los_episode):
     ev = los_events(hist["pos"], flying_mask(hist["active"]), sc.sep_h, sc.sep_v)
     rows = np.asarray(meta["rows"])
     r = int(ev[np.isin(ev[:, 0], rows), 0][0])  # a kept row where the metrics see a LoS
-    pair = sorted(_los_truth(hist, sc, r))[0]
+    pair = min(_los_truth(hist, sc, r))
     k = int(np.searchsorted(rows, r))
     driver.execute_script("window.nfairReplay.setFrame(arguments[0])", k)
     drawn = driver.execute_script("return window.nfairReplay.lastDraw")
@@ -344,7 +351,7 @@ def test_click_shows_the_aircraft(page):
     from selenium.webdriver.common.action_chains import ActionChains
     from selenium.webdriver.common.by import By
 
-    driver, meta = page
+    driver, _ = page
     driver.execute_script("window.nfairReplay.setFrame(5)")
     st = driver.execute_script("return window.nfairReplay.state()")
     v = driver.execute_script("return window.nfairReplay.view()")
@@ -354,7 +361,7 @@ def test_click_shows_the_aircraft(page):
     # offsets from the canvas centre (selenium's origin), CSS pixels
     dx, dy = (a["x"] - v["cx"]) * v["scale"], -(a["y"] - v["cy"]) * v["scale"]
     top = driver.find_element(By.ID, "top")
-    ActionChains(driver).move_to_element_with_offset(top, int(round(dx)), int(round(dy))).click().perform()
+    ActionChains(driver).move_to_element_with_offset(top, round(dx), round(dy)).click().perform()
     info = driver.find_element(By.ID, "info").text
     assert f"AC{a['slot']}" in info and "FL" in info and "goal distance" in info and "NM" in info
     assert f"slot\n{a['slot']}" in info or f"slot {a['slot']}" in info
@@ -369,3 +376,18 @@ def test_screenshot(page):
     png = out / "test-replay.png"
     assert driver.save_screenshot(str(png))
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 10_000
+
+
+def test_flow_replay_follows_flights(tmp_path):
+    """Timed traffic (the flow family): slots reused, each slot shows its flight's id and zone."""
+    from training.replay import record_replay
+
+    res = record_replay("mvp", "flow", 0, tmp_path / "flow.html",
+                        {"duration": 300, "warmup": 0, "density": 10, "radius": 40 * NM})
+    html = Path(res["path"]).read_text()
+    meta = json.loads(html.split('id="nfair-meta">', 1)[1].split("</script>", 1)[0])
+    data = {"meta": meta, "blob": html.split('id="nfair-blob">', 1)[1].split("</script>", 1)[0].strip()}
+    assert meta["has_flight_id"] and meta["per_flight"] and meta["n_flights"] == len(meta["sep_h"])
+    f, x = decode_array(data, "flight"), decode_array(data, "x")
+    assert np.array_equal(f < 0, x == NOT_FLYING)
+    assert f.max() < meta["n_flights"] and np.unique(f[f >= 0]).size >= 2

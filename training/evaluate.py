@@ -176,6 +176,7 @@ def run_batch(
     seeds: Sequence[int],
     scenario_options: dict[str, Any] | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    observer: Any = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run one seeded episode per seed as the B = len(seeds) copies of one Simulator.
 
@@ -194,6 +195,8 @@ def run_batch(
         scenario_options: family options (e.g. ``n_aircraft``).
         env_kwargs: :class:`~nfair_env.config.EnvConfig` fields (and, as in
             ``nfair_env.parallel_env``, any further scenario options).
+        observer: optional ``observer(sim, policy)``, called after every ``policy.controls``
+            (before the step; ``nfair replay`` reads the history and the policy's overlay).
 
     Returns:
         (episodes, batch): per-seed records in seed order, each ``{"seed", "metrics",
@@ -227,6 +230,8 @@ def run_batch(
             break
         tr = sim.traffic
         c = policy.controls(tr, sb, **kw)
+        if observer is not None:
+            observer(sim, policy)
         a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
         a[~tr.active] = 0.0
         done |= sim.step(a).episode_over

@@ -1,9 +1,10 @@
 """``nfair replay``: fly one seeded episode with a policy and write it as an HTML replay.
 
 The policy and its env settings come from :func:`training.evaluate.make_policy` and
-:func:`training.evaluate.policy_env_kwargs`, the episode is :func:`training.evaluate.run_episode`
-(the same seeded episode ``nfair evaluate`` scores), with the env recording its history. The
-page is :func:`nfair_env.replay.write_html`.
+:func:`training.evaluate.policy_env_kwargs`; the episode is the one ``nfair evaluate`` scores
+(:func:`training.evaluate.run_batch` with B = 1 for batched policies,
+:func:`training.evaluate.run_episode` for the others), with the history recorded. The page is
+:func:`nfair_env.replay.write_html`.
 
 Overlays (:func:`policy_overlay`), read after each decision:
 
@@ -25,11 +26,11 @@ import numpy as np
 
 
 def policy_overlay(policy: Any, env: Any, active: np.ndarray) -> tuple[np.ndarray, str, str] | None:
-    """The policy's per-aircraft overlay after its last ``act``: ((N, 2), label, kind) or None.
+    """The policy's per-aircraft overlay after its last decision: ((N, 2), label, kind) or None.
 
     Args:
-        policy: the policy that just acted on ``env``.
-        env: the PettingZoo env (B = 1).
+        policy: the policy that just acted (``act`` on the env, or ``controls`` on a B = 1 batch).
+        env: the PettingZoo env or the :class:`~nfair_env.sim.Simulator` it acted on.
         active: (N,) bool, the slots that were flying when the policy acted.
     """
     n = active.shape[0]
@@ -42,15 +43,19 @@ def policy_overlay(policy: Any, env: Any, active: np.ndarray) -> tuple[np.ndarra
                 str(getattr(policy, "replay_overlay_kind", "velocity")))
     dv = getattr(policy, "last_dv", None)
     if isinstance(dv, np.ndarray) and dv.shape == (1, n, 3):
-        return dv[0, :, :2].copy(), "MVP resolution dv", "velocity"
-    last = getattr(policy, "last", None)
-    grad = getattr(last, "grad", None)
-    if isinstance(grad, np.ndarray) and grad.ndim == 2 and grad.shape[0] == int(active.sum()):
+        return dv[0, :, :2] * active[:, None], "MVP resolution dv", "velocity"
+    grad = getattr(getattr(policy, "last", None), "grad", None)
+    if isinstance(grad, np.ndarray):
+        if grad.shape == (1, n, 3):  # batched API: every slot
+            g, rows = -grad[0, :, :2], np.arange(n)
+        elif grad.ndim == 2 and grad.shape[0] == int(active.sum()):  # single env: the flying slots
+            g, rows = -grad[:, :2], np.flatnonzero(active)
+        else:
+            return None
         out = np.zeros((n, 2))
-        g = -grad[:, :2]
         norm = np.hypot(g[:, 0], g[:, 1])
-        ok = norm > 0
-        out[np.flatnonzero(active)[ok]] = g[ok] / norm[ok, None]
+        ok = (norm > 0) & active[rows]
+        out[rows[ok]] = g[ok] / norm[ok, None]
         return out, "NF field -grad Phi", "direction"
     return None
 
@@ -72,15 +77,19 @@ class _Recorder:
         self.overlays = []
         self.policy.reset(env)
 
-    def act(self, env: Any):
-        active = np.asarray(env.traffic.active, dtype=bool).copy()
-        actions = self.policy.act(env)
-        ov = policy_overlay(self.policy, env, active)
+    def record(self, policy: Any, env: Any, active: np.ndarray) -> None:
+        """Keep ``policy``'s overlay of the decision just taken (None if it has none)."""
+        ov = policy_overlay(policy, env, active)
         if ov is None:
             self.overlays.append(None)
         else:
             self.overlays.append(ov[0])
             self.label, self.kind = ov[1], ov[2]
+
+    def act(self, env: Any):
+        active = np.asarray(env.traffic.active, dtype=bool).copy()
+        actions = self.policy.act(env)
+        self.record(self.policy, env, active)
         return actions
 
 
@@ -101,6 +110,10 @@ def record_replay(policy_spec: str, scenario: Any, seed: int, out: str | Path,
                   **html_kwargs: Any) -> dict[str, Any]:
     """Fly one episode of ``policy_spec`` on ``scenario`` (reset with ``seed``) and write the replay.
 
+    The episode is the one ``nfair evaluate`` scores for this seed: batched policies (MVP,
+    NF, direct) fly :func:`training.evaluate.run_batch` with B = 1, the others
+    :func:`training.evaluate.run_episode` on the PettingZoo env; both record the history.
+
     Args:
         policy_spec: a :func:`training.evaluate.make_policy` spec ("mvp", "nf", a model.zip...).
         scenario: a registered name or JSON path. seed: the episode seed.
@@ -109,25 +122,42 @@ def record_replay(policy_spec: str, scenario: Any, seed: int, out: str | Path,
         html_kwargs: further :func:`nfair_env.replay.write_html` options.
 
     Returns:
-        {"path", "metrics" (EpisodeMetrics dict), "rows", "frames", "bytes", "overlay"}.
+        {"path", "metrics" (EpisodeMetrics dict), "rows", "bytes", "overlay" (label or None)}.
     """
     import nfair_env
     from nfair_env.replay import write_html
 
-    from .evaluate import make_policy, policy_env_kwargs, run_episode
+    from .evaluate import (
+        is_batched,
+        make_policy,
+        policy_env_kwargs,
+        run_batch,
+        run_episode,
+    )
 
     policy = make_policy(policy_spec)
     kw = {**policy_env_kwargs(policy), **(env_kwargs or {}), "record_history": True}
-    env = nfair_env.parallel_env(scenario=scenario, **kw, **(scenario_options or {}))
     rec = _Recorder(policy)
-    episode = run_episode(env, rec, int(seed))
-    hist = env.history
+    if is_batched(policy):
+        seen: dict[str, Any] = {}
+
+        def observe(sim, pol) -> None:
+            seen["sim"] = sim
+            rec.record(pol, sim, np.asarray(sim.traffic.active[0], dtype=bool))
+
+        eps, _ = run_batch(policy, scenario, [int(seed)], scenario_options, kw, observer=observe)
+        episode, hist = eps[0], seen["sim"].history(0)
+        sc, substeps = seen["sim"].scenarios.scenarios[0], seen["sim"].config.substeps
+    else:
+        env = nfair_env.parallel_env(scenario=scenario, **kw, **(scenario_options or {}))
+        episode = run_episode(env, rec, int(seed))
+        hist, sc, substeps = env.history, env.scenario, env.config.substeps
     n_rows, n = hist["active"].shape
-    ov = overlay_rows(rec.overlays, n_rows, env.config.substeps, n)
-    opts = dict(title=f"{getattr(policy, 'name', policy_spec)} on {env.scenario.name} (seed {seed})")
+    ov = overlay_rows(rec.overlays, n_rows, substeps, n)
+    opts: dict[str, Any] = {"title": f"{getattr(policy, 'name', policy_spec)} on {sc.name} (seed {seed})"}
     if ov is not None:
         opts.update(policy_overlay=ov, overlay_label=rec.label, overlay_kind=rec.kind)
     opts.update(html_kwargs)
-    path = write_html(hist, env.scenario, out, **opts)
+    path = write_html(hist, sc, out, **opts)
     return {"path": str(path), "metrics": episode["metrics"], "rows": n_rows, "bytes": Path(path).stat().st_size,
             "overlay": rec.label if ov is not None else None}
