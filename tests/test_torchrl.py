@@ -16,7 +16,7 @@ from torchrl.envs.utils import check_env_specs  # noqa: E402
 
 import nfair_env  # noqa: E402
 from nfair_env.scenarios import AircraftLimits, Scenario, Workspace  # noqa: E402
-from nfair_env.wrappers.torchrl import GROUP, make_torchrl_env  # noqa: E402
+from nfair_env.wrappers.torchrl import GROUP, INFO_KEYS, make_torchrl_env  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -126,7 +126,7 @@ def test_torchrl_ppo_example_runs(which):
 def test_native_env_specs_and_same_data_as_the_wrapper():
     from nfair_env.wrappers.torchrl import NfairTorchRLEnv
 
-    native = NfairTorchRLEnv(staggered(), max_cycles=350, seed=0)
+    native = NfairTorchRLEnv(staggered(), max_cycles=350, seed=0, safety_info=False)  # the wrapper has no info
     check_env_specs(native)
     wrapper = make_torchrl_env(staggered(), max_cycles=350, seed=0)
     ta = native.rollout(700, policy=straight_policy, break_when_any_done=False)  # two episodes
@@ -168,7 +168,8 @@ def test_batched_env_specs_partial_resets_and_copies_equal_single_envs():
         single = NfairTorchRLEnv(staggered(), max_cycles=200, seed=7 + b).rollout(
             450, policy=straight_policy, break_when_any_done=False)
         for k in (("next", GROUP, "observation"), ("next", GROUP, "reward"), ("next", GROUP, "done"),
-                  ("next", GROUP, "mask"), ("next", "done"), ("next", "state")):
+                  ("next", GROUP, "mask"), ("next", "done"), ("next", "state"),
+                  *(("next", GROUP, "info", key) for key in INFO_KEYS)):
             x, y = td.get(k)[b], single.get(k)
             assert torch.equal(x, y), (b, k)
 
@@ -181,3 +182,95 @@ def test_batched_env_random_policy_rollout():
     assert td.batch_size == (16, 100)
     assert torch.isfinite(td.get(("next", GROUP, "observation"))).all()
     assert td.get(("next", "done")).any()
+
+
+# ---------------------------------------------------------------- safety infos, group_map, render
+def head_on_close(sep_h: float = 0.1) -> Scenario:
+    """Two aircraft 0.2 apart flying at each other at 5e-4 per step each (closure 1e-3 per step):
+    LoS (distance < sep_h = 0.1) from step ~100, contact (distance < 2 * radius = 0.05) at ~150."""
+    lim = AircraftLimits.broadcast(2, u_min=-2e-3, u_max=2e-3, u_desired=5e-4, omega_max=0.05,
+                                   climb_limit=np.deg2rad(15), descent_limit=np.deg2rad(-20), radius=0.025)
+    start = np.array([[-0.1, 0.0, 0.0], [0.1, 0.0, 0.0]])
+    return Scenario(
+        name="head_on_close", start_pos=start, start_heading=np.array([0.0, np.pi]),
+        goal_pos=np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]]), goal_heading=np.array([0.0, np.pi]),
+        limits=lim, sep_h=sep_h, sep_v=0.05, lookahead=100.0, workspace=Workspace("sphere", (0, 0, 0), 1.0),
+        dt=1.0, max_steps=2000, target_radius=0.01, arrival_radius=0.01, arrival_heading_tol=np.deg2rad(10),
+        sensing_radius=0.5,
+    )
+
+
+@pytest.mark.parametrize("which", ["native", "vector"])
+def test_safety_info_los_and_collision_head_on(which):
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv, NfairTorchRLVectorEnv
+
+    env = (NfairTorchRLEnv(head_on_close(), max_cycles=300, seed=0) if which == "native"
+           else NfairTorchRLVectorEnv(head_on_close(), num_envs=1, max_cycles=300, seed=0))
+    td = env.rollout(300, policy=straight_policy, break_when_any_done=True)
+    if which == "vector":
+        td = td[0]
+    info = td.get(("next", GROUP, "info"))
+    los = info.get("los").squeeze(-1).numpy()  # (T, 2)
+    outcome = info.get("outcome").squeeze(-1).numpy()
+    assert los.min() >= 0.0 and los.max() <= 1.0
+    steps_in_los = np.flatnonzero(los[:, 0] > 0)
+    assert steps_in_los.size and abs(int(steps_in_los[0]) - 100) <= 2  # distance 0.2 - 1e-3 t < 0.1
+    np.testing.assert_array_equal(los[:, 0], los[:, 1])  # a pair: both in LoS together
+    last = td.batch_size[0] - 1
+    assert abs(last - 150) <= 2 and (outcome[last] == 2).all() and not outcome[:last].any()
+    assert info.get("collided")[last].all() and not info.get("arrived").any()
+    assert (los[steps_in_los[0] + 1:last] == 1.0).all()  # every substep in LoS from then on
+    term = td.get(("next", GROUP, "terminated")).squeeze(-1).numpy()
+    np.testing.assert_array_equal(term, outcome > 0)
+
+
+def test_safety_info_arrivals_and_truncation_staggered():
+    from nfair_env.wrappers.torchrl import NfairTorchRLVectorEnv
+
+    env = NfairTorchRLVectorEnv(staggered(), num_envs=2, max_cycles=350, seed=0)
+    td = env.rollout(350, policy=straight_policy, break_when_any_done=False)
+    info = td.get(("next", GROUP, "info"))
+    outcome = info.get("outcome").squeeze(-1).numpy()  # (B, T, N)
+    term = td.get(("next", GROUP, "terminated")).squeeze(-1).numpy()
+    arrived = info.get("arrived").squeeze(-1).numpy()
+    # an aircraft's outcome is set on exactly one step: the step it ends on
+    assert ((outcome > 0).sum(axis=1) == 1).all()
+    np.testing.assert_array_equal(arrived, outcome == 1)
+    np.testing.assert_array_equal(arrived[..., :3].argmax(axis=1), term[..., :3].argmax(axis=1))
+    assert (outcome[:, -1, 3] == 4).all()  # aircraft 3 is cut by the step limit
+    assert (info.get("los") == 0).all()  # 0.2 apart, sep_h 0.05: never in LoS
+
+
+def test_safety_info_off_and_spec():
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv, NfairTorchRLVectorEnv
+
+    assert "info" not in NfairTorchRLEnv("paper5", safety_info=False).observation_spec[GROUP]
+    spec = NfairTorchRLVectorEnv("paper5", num_envs=4).observation_spec[(GROUP, "info")]
+    assert set(spec.keys()) == set(INFO_KEYS) and spec["los"].shape == (4, 5, 1)
+
+
+def test_group_map():
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv, NfairTorchRLVectorEnv
+
+    names = [f"aircraft_{i}" for i in range(5)]
+    assert NfairTorchRLEnv("paper5").group_map == {GROUP: names}
+    assert NfairTorchRLVectorEnv("paper5", num_envs=3).group_map == {GROUP: names}
+    assert make_torchrl_env("paper5").group_map == {GROUP: names}
+
+
+def test_render_rgb_array():
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv, NfairTorchRLVectorEnv
+
+    env = NfairTorchRLEnv("paper5", seed=0, render_size=(120, 160))
+    env.reset()
+    frame = env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8 and frame.min() < 255
+    with pytest.raises(ValueError, match="rgb_array"):
+        env.render(mode="human")
+    venv = NfairTorchRLVectorEnv("random_atc", num_envs=2, n_aircraft=4, seed=0, record_history=True,
+                                 render_size=(120, 160))
+    venv.rollout(5, break_when_any_done=False)
+    f0, f1 = venv.render(copy=0), venv.render(mode="rgb_array", copy=1)
+    assert f0.shape == f1.shape == (120, 160, 3) and not np.array_equal(f0, f1)  # two different random copies
+    with pytest.raises(ValueError, match="copy"):
+        venv.render(copy=2)

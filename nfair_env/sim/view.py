@@ -70,6 +70,11 @@ class CopyView:
             raise ValueError(f"unknown agent {agent!r}; agents are aircraft_0 ... aircraft_{self.n_slots - 1}")
         return i
 
+    @property
+    def history(self) -> dict[str, np.ndarray]:
+        """Copy b's recorded trajectory (:meth:`Simulator.history`; raises ValueError unless recorded)."""
+        return self.sim.history(self.b)
+
     def observe_slots(self) -> np.ndarray:
         """(N, obs_dim) float32 observations of copy b now."""
         return self.sim.observe()[self.b]

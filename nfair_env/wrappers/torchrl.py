@@ -15,7 +15,12 @@ Do not combine with ``keep_finished_agents=True`` (TorchRL masks agents itself, 
 its info spec from the reset infos).
 
 :class:`NfairTorchRLEnv` gives the same keys as a native ``EnvBase`` over nfair's array step
-``step_slots`` (no per-agent dicts; 2-5x the wrapper's throughput, README "Use with RL libraries").
+``step_slots`` (no per-agent dicts; 2-5x the wrapper's throughput, README "Use with RL libraries"),
+and :class:`NfairTorchRLVectorEnv` B copies over the batched simulator. Both native envs also have
+``group_map`` (``{"aircraft": [agent names]}``, as TorchRL's multi-agent wrappers), ``render()``
+(an ``rgb_array`` frame through :mod:`nfair_env.render`) and, with ``safety_info=True`` (the
+default), per-step safety metrics under ``("aircraft", "info")`` (:data:`INFO_KEYS`), which
+TorchRL's and BenchMARL's loggers pick up.
 This module imports torch, tensordict and torchrl.
 """
 
@@ -30,9 +35,56 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, PettingZooWrapper
 
 import nfair_env
+from nfair_env.rewards import TERM_INDEX
+from nfair_env.sim.batch import ARRIVED, COLLISION, LEFT_WORKSPACE, OUTCOME_NAMES
 
 #: The TorchRL group holding every aircraft.
 GROUP = "aircraft"
+
+#: Per-step safety metrics under ``(GROUP, "info")``, each (..., N, 1), for the step just flown:
+#: ``los`` float32 share of the step's substeps the aircraft spent in loss of separation
+#: (0 for aircraft finished before the step); ``arrived`` / ``collided`` / ``left_workspace``
+#: bool, the aircraft ended on this step that way; ``outcome`` int64, the
+#: :data:`nfair_env.sim.batch.OUTCOME_NAMES` code of the aircraft that ended on this step
+#: (1 arrived, 2 collision, 3 left the workspace, 4 truncated), 0 otherwise. All zeros at reset.
+INFO_KEYS = ("los", "arrived", "collided", "left_workspace", "outcome")
+
+_OUTCOME_CODE = {name: code for code, name in OUTCOME_NAMES.items()}
+
+
+def _info_spec(shape: tuple[int, ...], device) -> Composite:
+    """The ``(GROUP, "info")`` spec for agent axes ``shape`` (``(N,)`` or ``(B, N)``)."""
+    flag = Categorical(2, shape + (1,), dtype=torch.bool, device=device)
+    return Composite({"los": Bounded(0.0, 1.0, shape + (1,), dtype=torch.float32, device=device),
+                      "arrived": flag, "collided": flag.clone(), "left_workspace": flag.clone(),
+                      "outcome": Categorical(5, shape + (1,), dtype=torch.int64, device=device)},
+                     shape=shape, device=device)
+
+
+def _safety_info(los_substeps: np.ndarray, substeps: int, outcome: np.ndarray, device) -> TensorDict:
+    """The ``(GROUP, "info")`` entries of one step.
+
+    Args:
+        los_substeps: (..., N) substeps each aircraft spent in LoS over the step (the ``los``
+            reward term; 0 for aircraft that did not fly).
+        substeps: substeps per env step (>= 1).
+        outcome: (..., N) int outcome codes of the aircraft that ended on the step, else 0.
+        device: torch device.
+
+    Returns:
+        a TensorDict with batch size ``outcome.shape`` and the :data:`INFO_KEYS` entries (..., N, 1).
+    """
+    t = torch.as_tensor
+    oc = np.asarray(outcome, np.int64)[..., None]
+    return TensorDict({"los": t((np.asarray(los_substeps, np.float32) / float(substeps))[..., None], device=device),
+                       "arrived": t(oc == ARRIVED, device=device), "collided": t(oc == COLLISION, device=device),
+                       "left_workspace": t(oc == LEFT_WORKSPACE, device=device), "outcome": t(oc, device=device)},
+                      batch_size=oc.shape[:-1], device=device)
+
+
+def _check_render_mode(mode: str) -> None:
+    if mode != "rgb_array":
+        raise ValueError(f"render mode must be 'rgb_array', got {mode!r}")
 
 
 def make_torchrl_env(scenario: Any = "paper5", return_state: bool = True, device: str = "cpu", seed: int | None = None,
@@ -70,30 +122,36 @@ class NfairTorchRLEnv(EnvBase):
     "terminated" | "truncated")`` (N, 1) (set from the step an aircraft ends on),
     ``("aircraft", "mask")`` (N,) (still flying), root ``done`` = every aircraft done,
     root ``terminated`` / ``truncated`` = every aircraft terminated / truncated, and
-    ``state`` (N * 13,) when ``return_state``. Batch copies with TorchRL's
-    ``SerialEnv`` / ``ParallelEnv``.
+    ``state`` (N * 13,) when ``return_state``, ``("aircraft", "info")`` (:data:`INFO_KEYS`,
+    (N, 1) each) when ``safety_info``. Batch copies with TorchRL's ``SerialEnv`` /
+    ``ParallelEnv``. ``group_map`` is ``{"aircraft": possible_agents}``; ``render()`` returns
+    the current ``(H, W, 3)`` uint8 frame of :func:`nfair_env.render.render_frame` (trails
+    with ``record_history=True``).
 
     Args:
         scenario: registered name, JSON path or Scenario.
         return_state: add the global state.
         device: torch device.
         seed: seed of the first reset.
+        safety_info: add the per-step safety metrics ``("aircraft", "info")``.
         kwargs: :func:`nfair_env.parallel_env` keyword arguments.
     """
 
     def __init__(self, scenario: Any = "paper5", return_state: bool = True, device: str = "cpu",
-                 seed: int | None = None, **kwargs: Any) -> None:
+                 seed: int | None = None, safety_info: bool = True, **kwargs: Any) -> None:
         if kwargs.get("keep_finished_agents"):
             raise ValueError("keep_finished_agents must be False with TorchRL (it masks finished agents itself)")
         super().__init__(device=device, batch_size=torch.Size([]))
         self.par_env = nfair_env.parallel_env(scenario=scenario, **kwargs)
         self.return_state = bool(return_state)
+        self.safety_info = bool(safety_info)
         self._seed = seed
         pe = self.par_env
         n = pe.n_slots
         a0 = pe.possible_agents[0]
         ob = pe.observation_space(a0)
         self.n_agents = n
+        self.group_map = {GROUP: list(pe.possible_agents)}
         obs_spec = Composite(
             {GROUP: Composite(
                 {"observation": Bounded(float(ob.low.min()), float(ob.high.max()), (n, ob.shape[0]),
@@ -102,6 +160,8 @@ class NfairTorchRLEnv(EnvBase):
                 shape=(n,), device=self.device)},
             device=self.device,
         )
+        if self.safety_info:
+            obs_spec[GROUP]["info"] = _info_spec((n,), self.device)
         if self.return_state:
             ss = pe.state_space
             obs_spec["state"] = Bounded(torch.as_tensor(ss.low), torch.as_tensor(ss.high), ss.shape,
@@ -149,23 +209,45 @@ class NfairTorchRLEnv(EnvBase):
         self._trunc[:] = False
         obs = self.par_env.observe_slots()
         active = np.ones(self.n_agents, bool)
-        return self._td(self._out(obs, active))
+        out = self._out(obs, active)
+        if self.safety_info:
+            zero = np.zeros(self.n_agents)
+            out[GROUP]["info"] = _safety_info(zero, 1, zero, self.device)
+        return self._td(out)
 
     def _td(self, out: dict) -> TensorDict:
         out[GROUP] = TensorDict(out[GROUP], batch_size=(self.n_agents,), device=self.device)
         return TensorDict(out, batch_size=self.batch_size, device=self.device)
+
+    def render(self, mode: str = "rgb_array") -> np.ndarray:
+        """The current traffic as an ``(H, W, 3)`` uint8 frame (``EnvConfig.render_size``).
+
+        Args:
+            mode: "rgb_array" (the only mode).
+        """
+        from nfair_env.render import render_frame
+
+        _check_render_mode(mode)
+        self.par_env._require_reset()
+        return render_frame(self.par_env)
 
     def _step(self, tensordict):
         act = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
         pe = self.par_env
         was = ~(self._term | self._trunc)  # flying before the step
         act[~was] = 0.0  # rows of finished aircraft are ignored (may be anything)
-        obs, rew, term, trunc, _ = pe.step_slots(act)
+        obs, rew, term, trunc, infos = pe.step_slots(act)
         self._term |= term
         self._trunc |= trunc
         obs = obs * was[:, None]
         out = self._out(obs.astype(np.float32), ~(self._term | self._trunc))
         out[GROUP]["reward"] = torch.as_tensor((rew * was)[:, None], dtype=torch.float32, device=self.device)
+        if self.safety_info:
+            outcome = np.zeros(self.n_agents, np.int64)
+            for i, inf in infos.items():  # bounded: the slots that ended on this step
+                outcome[i] = _OUTCOME_CODE[inf["outcome"]]
+            out[GROUP]["info"] = _safety_info(pe.sim.rewards.terms[0, :, TERM_INDEX["los"]], pe.config.substeps,
+                                              outcome, self.device)
         return self._td(out)
 
     def _set_seed(self, seed: int | None):
@@ -180,7 +262,10 @@ class NfairTorchRLVectorEnv(EnvBase):
     "observation")`` (B, N, obs_dim), ``("aircraft", "action")`` (B, N, 3),
     ``("aircraft", "reward" | "done" | "terminated" | "truncated")`` (B, N, 1),
     ``("aircraft", "mask")`` (B, N), root ``done`` / ``terminated`` / ``truncated`` (B, 1) and
-    ``state`` (B, N * 13). One step is one :class:`nfair_env.sim.Simulator` step of every copy
+    ``state`` (B, N * 13), ``("aircraft", "info")`` (:data:`INFO_KEYS`, (B, N, 1) each) with
+    ``safety_info``. ``group_map`` is ``{"aircraft": ["aircraft_0", ...]}``; ``render(copy=b)``
+    draws copy b (trails with ``record_history=True``).
+    One step is one :class:`nfair_env.sim.Simulator` step of every copy
     (no per-copy loop, no per-agent dicts). TorchRL resets the copies whose root ``done`` is
     set (``"_reset"`` mask), and only those; copy b of a batch first reset with seed s is
     seeded ``s + b`` (Gymnasium's convention), so it flies the episodes of
@@ -192,11 +277,12 @@ class NfairTorchRLVectorEnv(EnvBase):
         return_state: add the global state.
         device: torch device.
         seed: seed of the first reset.
+        safety_info: add the per-step safety metrics ``("aircraft", "info")``.
         kwargs: EnvConfig fields (``max_cycles`` too) and scenario options.
     """
 
     def __init__(self, scenario: Any = "paper5", num_envs: int = 1, return_state: bool = True, device: str = "cpu",
-                 seed: int | None = None, **kwargs: Any) -> None:
+                 seed: int | None = None, safety_info: bool = True, **kwargs: Any) -> None:
         if kwargs.get("keep_finished_agents"):
             raise ValueError("keep_finished_agents must be False with TorchRL (it masks finished agents itself)")
         if "max_cycles" in kwargs:
@@ -207,8 +293,11 @@ class NfairTorchRLVectorEnv(EnvBase):
         b, n = self.venv.num_envs, self.venv.n_aircraft
         super().__init__(device=device, batch_size=torch.Size([b]))
         self.return_state = bool(return_state)
+        self.safety_info = bool(safety_info)
         self._seed = seed
         self.n_agents = n
+        self.group_map = {GROUP: [f"aircraft_{i}" for i in range(n)]}
+        self._views: dict[int, Any] = {}
         ob = self.venv.single_observation_space
         dev = self.device
         obs_spec = Composite(
@@ -219,6 +308,8 @@ class NfairTorchRLVectorEnv(EnvBase):
                 shape=(b, n), device=dev)},
             shape=(b,), device=dev,
         )
+        if self.safety_info:
+            obs_spec[GROUP]["info"] = _info_spec((b, n), dev)
         if self.return_state:
             ss = self.venv.single_state_space
             obs_spec["state"] = Bounded(torch.as_tensor(ss.low).expand(b, -1), torch.as_tensor(ss.high).expand(b, -1),
@@ -244,7 +335,7 @@ class NfairTorchRLVectorEnv(EnvBase):
         self._trunc = np.zeros((b, n), bool)
         self._was_reset = False
 
-    def _out(self, obs: np.ndarray) -> TensorDict:
+    def _out(self, obs: np.ndarray, los: np.ndarray | None = None, outcome: np.ndarray | None = None) -> TensorDict:
         t = torch.as_tensor
         dev = self.device
         term, trunc = self._term, self._trunc
@@ -254,6 +345,10 @@ class NfairTorchRLVectorEnv(EnvBase):
                             "done": t(ended[..., None].copy(), device=dev),
                             "terminated": t(term[..., None].copy(), device=dev),
                             "truncated": t(trunc[..., None].copy(), device=dev)}, batch_size=(b, n), device=dev)
+        if self.safety_info:
+            zero = np.zeros((b, n))
+            group["info"] = _safety_info(zero if los is None else los, self.venv.config.substeps,
+                                         zero if outcome is None else outcome, dev)
         out = {GROUP: group, "done": t(ended.all(axis=1, keepdims=True), device=dev),
                "terminated": t(term.all(axis=1, keepdims=True), device=dev),
                "truncated": t(trunc.all(axis=1, keepdims=True), device=dev)}
@@ -283,14 +378,32 @@ class NfairTorchRLVectorEnv(EnvBase):
         act = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
         was = ~(self._term | self._trunc)  # flying before the step
         act[~was] = 0.0  # rows of finished aircraft are ignored (may be anything)
-        obs, rew, term, trunc, _ = self.venv.step(act)
+        obs, rew, term, trunc, infos = self.venv.step(act)
         self._term |= term
         self._trunc |= trunc
         obs = obs * was[..., None]
-        out = self._out(obs)
+        los = self.venv.sim.rewards.terms[..., TERM_INDEX["los"]] if self.safety_info else None
+        out = self._out(obs, los, infos["outcome"])
         out.set((GROUP, "reward"), torch.as_tensor((rew * was)[..., None], dtype=torch.float32, device=self.device))
         return out
 
     def _set_seed(self, seed: int | None):
         self._seed = seed
         return seed
+
+    def render(self, mode: str = "rgb_array", copy: int = 0) -> np.ndarray:
+        """Copy ``copy``'s current traffic as an ``(H, W, 3)`` uint8 frame (``EnvConfig.render_size``).
+
+        Args:
+            mode: "rgb_array" (the only mode).
+            copy: the copy to draw, in [0, B).
+        """
+        from nfair_env.render import render_frame
+        from nfair_env.sim.view import CopyView
+
+        _check_render_mode(mode)
+        if not 0 <= int(copy) < self.venv.num_envs:
+            raise ValueError(f"copy must lie in [0, {self.venv.num_envs}), got {copy!r}")
+        self.venv.sim.require_reset()
+        view = self._views.setdefault(int(copy), CopyView(self.venv.sim, int(copy)))  # one Figure cache per copy
+        return render_frame(view)
