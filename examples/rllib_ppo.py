@@ -7,7 +7,7 @@ Without ``--address`` a local Ray instance is started (``--num-cpus`` CPUs, no d
 On a cluster (``ray start --head`` on one machine, ``ray start --address HEAD:6379`` on the
 others) pass ``--address auto`` (on a cluster node) or ``--address HEAD:6379``; env runners
 are then spread over the cluster's CPUs. Every node needs nfair installed (``pip install
-nfair-env[rllib]``) and, for a JSON scenario, the file at the same path.
+-e ".[rllib]"`` from a clone, or the wheel: ``pip install "dist/nfair_env-0.1.0-py3-none-any.whl[rllib]"``) and, for a JSON scenario, the file at the same path.
 
 Prints one line per training iteration: the agent steps sampled in it and RLlib's mean episode
 return (the return summed over all aircraft, over the episodes that ended in it; "n/a" when

@@ -7,6 +7,11 @@ One policy network is applied to every aircraft's observation (parameter sharing
 ``aircraft`` group). Finished aircraft are masked out of the loss with ``("aircraft", "mask")``.
 Prints one line per iteration: the mean per-aircraft return of the episodes that ended in it
 ("n/a" when none did) and the mean reward per live agent-step. Exits 0.
+
+Torch runs on one thread (``torch.set_num_threads(1)``; ``--threads 0`` keeps torch's default):
+the networks are small, and torch's default thread pool only adds contention. Measured on a
+shared 2-core CPU (docs/benchmarl.md, "Torch threads"): one iteration at the defaults below took
+NATIVE1 s with one thread and NATIVED s with torch's default threads (``--env native``).
 """
 
 from __future__ import annotations
@@ -29,9 +34,12 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--minibatch", type=int, default=1000, help="agent steps per SGD minibatch")
     p.add_argument("--lr", type=float, default=3e-4)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--threads", type=int, default=1, help="torch CPU threads (0: torch's default)")
     args = p.parse_args(argv)
     if args.iterations < 1:
         p.error("--iterations must be >= 1")
+    if args.threads < 0:
+        p.error("--threads must be >= 0 (0: torch's default)")
     return args
 
 
@@ -47,6 +55,8 @@ def main(argv=None) -> int:
 
     from nfair_env.wrappers.torchrl import GROUP, NfairTorchRLEnv, make_torchrl_env
 
+    if args.threads:
+        torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
     env = (NfairTorchRLEnv if args.env == "native" else make_torchrl_env)(args.scenario, return_state=args.critic == "mappo", seed=args.seed,
                            max_cycles=args.max_cycles)

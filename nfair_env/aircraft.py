@@ -35,7 +35,7 @@ maximum), else ``ValueError``. The speed of sound varies by about 1.1% over +/-2
 FL300; the limits are constants per aircraft (evaluated at the band midpoint), as model (1)
 takes them.
 
-``openap`` is an optional dependency (``pip install nfair-env[aircraft]``); everything in
+``openap`` is an optional dependency (``pip install -e ".[aircraft]"`` from a clone); everything in
 this module except :func:`type_performance` / :func:`type_limits` works without it, and
 those raise a ``ValueError`` (:class:`nfair_env.validation.InputError`) naming the extra
 when it is missing. OpenAP's synonym table maps types without their own WRAP model to a
@@ -55,7 +55,7 @@ import numpy as np
 from .atmosphere import cas2tas, speed_of_sound, tas2cas
 from .validation import InputError
 
-EXTRA_HINT = "pip install nfair-env[aircraft]"
+EXTRA_HINT = 'pip install -e ".[aircraft]"'
 #: Standard-rate turn, rad/s.
 STANDARD_RATE = 3.0 * math.pi / 180.0
 KM = 1000.0

@@ -88,11 +88,11 @@ def test_named_type_without_openap_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "openap", None)  # import openap -> ImportError
     aircraft.type_performance.cache_clear()
     try:
-        with pytest.raises(ValueError, match=r"pip install nfair-env\[aircraft\]"):
+        with pytest.raises(ValueError, match=r"pip install -e \"\.\[aircraft\]\""):
             make_scenario("circle_atc", None, n_aircraft=4, fleet="A320")
         data = make_scenario("circle_atc", None, n_aircraft=4).to_dict()
         data["aircraft_type"] = ["A320", None, None, None]
-        with pytest.raises(ValueError, match=r"nfair-env\[aircraft\]"):
+        with pytest.raises(ValueError, match=r"\.\[aircraft\]"):
             scenario_from_dict(data)
         # a scenario without types needs nothing
         assert make_scenario("random_atc", np.random.default_rng(5), n_aircraft=3).aircraft_type is None

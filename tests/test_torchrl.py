@@ -1,4 +1,4 @@
-"""TorchRL's PettingZooWrapper recipe (skipped when torchrl is not installed: ``pip install .[torchrl]``)."""
+"""TorchRL's PettingZooWrapper recipe (skipped when torchrl is not installed: ``pip install -e ".[torchrl]"``)."""
 
 import os
 import pathlib

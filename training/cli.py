@@ -245,7 +245,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 2
     if getattr(args, "_import_error", None):
-        raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 'nfair-env[train]' ({args._import_error})")
+        raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 && pip install -e '.[train]' ({args._import_error})")
     try:
         _check_out(args)
         return int(args.func(args) or 0)

@@ -10,7 +10,7 @@ omega_max, climb_limit, descent_limit, radius: scalars or N-lists; angles in rad
 ``max_steps``, ``target_radius``, ``arrival_radius``, ``arrival_heading_tol``,
 ``sensing_radius``, ``name``, ``description``, ``aircraft_type`` (an ICAO type for all,
 or an N-list of types / null: limits derived from OpenAP, :mod:`nfair_env.aircraft`; needs
-``pip install nfair-env[aircraft]``; explicit ``limits`` override the derived ones).
+``pip install -e ".[aircraft]"``; explicit ``limits`` override the derived ones).
 """
 
 from __future__ import annotations
