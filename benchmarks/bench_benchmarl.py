@@ -15,6 +15,25 @@ import csv
 import pathlib
 import tempfile
 
+import torch
+from benchmarl.algorithms import IppoConfig, MappoConfig
+from benchmarl.experiment import Experiment, ExperimentConfig
+from benchmarl.models import MlpConfig
+
+from nfair_env.benchmarl import NfairTask, NfairTaskClass
+from nfair_env.wrappers.torchrl import NfairTorchRLEnv
+
+
+class SerialTask(NfairTaskClass):
+    """The same task over one unbatched native env; BenchMARL wraps it in a SerialEnv."""
+
+    def get_env_fun(self, num_envs, continuous_actions, seed, device):
+        kw = self.task_config.env_kwargs()
+        return lambda: NfairTorchRLEnv(self.task_config.scenario, seed=seed, device=device, **kw)
+
+    def max_steps(self, env):
+        return self.task_config.max_cycles
+
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -25,35 +44,18 @@ def main(argv=None) -> int:
     p.add_argument("--max-cycles", type=int, default=200)
     p.add_argument("--minibatch-iters", type=int, default=10)
     p.add_argument("--algorithms", default="mappo,ippo")
+    p.add_argument("--kinds", default="batched,SerialEnv", help="envs to time: batched, SerialEnv")
     args = p.parse_args(argv)
     if args.iterations < 2:
         p.error("--iterations must be >= 2")
-    import torch
-    from benchmarl.algorithms import IppoConfig, MappoConfig
-    from benchmarl.experiment import Experiment, ExperimentConfig
-    from benchmarl.models import MlpConfig
-
-    from nfair_env.benchmarl import NfairTask, NfairTaskClass
-    from nfair_env.wrappers.torchrl import NfairTorchRLEnv
-
     torch.set_num_threads(1)
-
-    class SerialTask(NfairTaskClass):
-        """The same task over one unbatched native env; BenchMARL wraps it in a SerialEnv."""
-
-        def get_env_fun(self, num_envs, continuous_actions, seed, device):
-            kw = self.task_config.env_kwargs()
-            return lambda: NfairTorchRLEnv(self.task_config.scenario, seed=seed, device=device, **kw)
-
-        def max_steps(self, env):
-            return self.task_config.max_cycles
 
     algos = {"mappo": MappoConfig, "ippo": IppoConfig}
     print(f"{args.scenario}, {args.envs} copies, {args.frames} frames/iteration, "
           f"{args.minibatch_iters} minibatch iterations, torch threads 1")
     print("| env | algorithm | s/iteration | collection s | training s |")
     print("|---|---|---|---|---|")
-    for env_kind in ("batched", "SerialEnv"):
+    for env_kind in args.kinds.split(","):
         for name in args.algorithms.split(","):
             config = {"scenario": args.scenario, "max_cycles": args.max_cycles}
             base = NfairTask[args.scenario.upper()]
