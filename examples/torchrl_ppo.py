@@ -10,8 +10,8 @@ Prints one line per iteration: the mean per-aircraft return of the episodes that
 
 Torch runs on one thread (``torch.set_num_threads(1)``; ``--threads 0`` keeps torch's default):
 the networks are small, and torch's default thread pool only adds contention. Measured on a
-shared 2-core CPU (docs/benchmarl.md, "Torch threads"): one iteration at the defaults below took
-NATIVE1 s with one thread and NATIVED s with torch's default threads (``--env native``).
+shared 2-core CPU at load ~11 (docs/benchmarl.md, "Torch threads"): one ``--env native``
+iteration at the defaults took 17-20 s with one thread and 90-115 s with torch's default (2).
 """
 
 from __future__ import annotations

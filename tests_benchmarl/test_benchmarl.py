@@ -16,17 +16,24 @@ import pytest
 torch = pytest.importorskip("torch")
 pytest.importorskip("benchmarl")
 
-from benchmarl.algorithms import IppoConfig, MappoConfig  # noqa: E402
-from benchmarl.environments import task_config_registry  # noqa: E402
-from benchmarl.experiment import Experiment, ExperimentConfig  # noqa: E402
-from benchmarl.models import MlpConfig  # noqa: E402
-from torchrl.envs.utils import check_env_specs  # noqa: E402
+from benchmarl.algorithms import IppoConfig, MappoConfig
+from benchmarl.environments import task_config_registry
+from benchmarl.experiment import Experiment, ExperimentConfig
+from benchmarl.models import MlpConfig
+from torchrl.envs.utils import check_env_specs
 
-import nfair_env  # noqa: E402
-from nfair_env.benchmarl import CONF_DIR, NfairTask, NfairTaskClass, NfairTaskConfig, register, task_yaml  # noqa: E402
-from nfair_env.scenarios import AircraftLimits, Scenario, Workspace  # noqa: E402
-from nfair_env.scenarios.io import save_scenario  # noqa: E402
-from nfair_env.wrappers.torchrl import GROUP, INFO_KEYS  # noqa: E402
+import nfair_env
+from nfair_env.benchmarl import (
+    CONF_DIR,
+    NfairTask,
+    NfairTaskClass,
+    NfairTaskConfig,
+    register,
+    task_yaml,
+)
+from nfair_env.scenarios import AircraftLimits, Scenario, Workspace
+from nfair_env.scenarios.io import save_scenario
+from nfair_env.wrappers.torchrl import GROUP, INFO_KEYS
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 torch.set_num_threads(1)
@@ -137,7 +144,7 @@ def test_two_iterations_on_staggered_finishes(algorithm, tmp_path):
     exp = Experiment(task=staggered_task(), algorithm_config=algorithm.get_from_yaml(),
                      model_config=MlpConfig.get_from_yaml(), critic_model_config=MlpConfig.get_from_yaml(), seed=0,
                      config=small_experiment_config(tmp_path))
-    assert exp.state_spec is not None and "state" in exp.state_spec.keys()  # the critic gets the global state
+    assert exp.state_spec is not None and "state" in exp.state_spec.keys()  # the critic gets the global state  # noqa: SIM118
     exp.run()
     assert exp.n_iters_performed == 2 and exp.total_frames == 2 * 4 * MAX_CYCLES
     scalars = {p.stem for p in tmp_path.rglob("*.csv")}

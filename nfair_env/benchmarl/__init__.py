@@ -38,8 +38,9 @@ torch, torchrl and benchmarl (``pip install -e ".[benchmarl]"``).
 from __future__ import annotations
 
 import copy
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import torch
 from benchmarl.environments.common import Task, TaskClass
@@ -51,8 +52,16 @@ from ..scenarios import list_scenarios
 from ..wrappers.torchrl import GROUP, NfairTorchRLVectorEnv
 from .config import TASK_KEYS, NfairTaskConfig
 
-__all__ = ["CONF_DIR", "ENV_NAME", "NfairTask", "NfairTaskClass", "NfairTaskConfig", "TASK_KEYS", "register",
-           "task_yaml"]
+__all__ = [
+    "CONF_DIR",
+    "ENV_NAME",
+    "TASK_KEYS",
+    "NfairTask",
+    "NfairTaskClass",
+    "NfairTaskConfig",
+    "register",
+    "task_yaml",
+]
 
 #: BenchMARL's environment name: tasks are ``nfair/<scenario>``.
 ENV_NAME = "nfair"
@@ -123,7 +132,7 @@ class NfairTaskClass(TaskClass):
 
     def state_spec(self, env: EnvBase) -> Composite | None:
         spec = env.full_observation_spec_unbatched
-        return Composite({"state": spec["state"].clone()}) if "state" in spec.keys() else None
+        return Composite({"state": spec["state"].clone()}) if "state" in spec.keys() else None  # noqa: SIM118 (a Composite spec)
 
     def action_mask_spec(self, env: EnvBase) -> Composite | None:
         return None

@@ -6,8 +6,9 @@ No BenchMARL import here: the config is validated without torch.
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 from ..scenarios import Scenario
 
@@ -55,7 +56,7 @@ class NfairTaskConfig:
             raise ValueError("set the episode length with max_cycles, not in env_config")
 
     @classmethod
-    def from_dict(cls, config: Mapping[str, Any] | None) -> "NfairTaskConfig":
+    def from_dict(cls, config: Mapping[str, Any] | None) -> NfairTaskConfig:
         """From a task YAML's dict; unknown keys raise ValueError naming them and the allowed keys."""
         config = dict(config or {})
         unknown = sorted(set(config) - set(TASK_KEYS))
