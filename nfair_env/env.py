@@ -218,7 +218,7 @@ class NfairParallelEnv(ParallelEnv):
             arr[0] = stacked
         else:
             arr[0, idx] = stacked
-        out = self.sim._step(arr)
+        out = self.sim.step_validated(arr)
         if keep:
             return self._fixed_count_dicts(listed, out)
         obs, rew = out.obs[0], out.rewards[0].tolist()
@@ -313,7 +313,7 @@ class NfairParallelEnv(ParallelEnv):
             raise ValueError("actions must be finite (no NaN or inf)")
         if not self.sim.traffic.active[0].any():
             raise RuntimeError("the episode is over: call reset()")
-        out = self.sim._step(a[None])
+        out = self.sim.step_validated(a[None])
         infos = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
         self._update_agents(out.terminated[0], out.truncated[0])
         return out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0], infos

@@ -257,7 +257,7 @@ class NfairVecEnv(VecEnv):
             acts = hook.transform(sim, held)
             if self.action_transform is not None:
                 acts = self.action_transform(sim, acts)
-            out = sim._step(np.asarray(acts, dtype=np.float64))
+            out = sim.step_validated(np.asarray(acts, dtype=np.float64))
             r = hook.reward(sim, out, out.rewards).reshape(-1)
             if total is None:
                 total = np.array(r, dtype=np.float64)

@@ -431,9 +431,11 @@ class Simulator:
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.n_aircraft}, 3), got {a.shape}")
         if _cnz(np.isfinite(a)) != a.size:
             raise ValueError("actions must be finite (no NaN or inf)")
-        return self._step(a)
+        return self.step_validated(a)
 
-    def _step(self, a: np.ndarray) -> StepOutput:
+    def step_validated(self, a: np.ndarray) -> StepOutput:
+        """:meth:`step` for a view that has already checked its actions: (B, N, 3) float64,
+        finite (the view's own checks name its own arguments). The core's one public step."""
         reset_now = self._pending_reset.copy()
         stepping = None
         if _cnz(reset_now):
