@@ -9,6 +9,11 @@ also stored inside the zip (``nfair_meta.json``), so a zip is complete on its ow
 killed between writing the zip and its sidecar leaves a loadable model. Both files are
 written atomically (temporary file, fsync, then ``os.replace``).
 
+The policy weights also go to ``DIR/model.safetensors`` (a format that cannot hold code, the
+metadata JSON in its header), and the metadata records their SHA-256 (``weights_sha256``).
+Loading never unpickles anything from the zip (:mod:`training.safe_load`): a foreign SB3 zip
+loads only with ``trust_code=True``. See ``docs/models.md``.
+
 >>> from training.models import load_policy
 >>> policy = load_policy("runs/ppo")          # a run directory, or a .zip path
 >>> env = nfair_env.parallel_env(policy.meta["scenario"], **policy.meta["env_kwargs"])
@@ -20,7 +25,6 @@ from __future__ import annotations
 
 import json
 import os
-import pickle
 import warnings
 import zipfile
 import zlib
@@ -86,12 +90,18 @@ def save_model(model: Any, zip_path: str | os.PathLike, meta: dict[str, Any],
     Returns:
         The zip path.
     """
+    from .safe_load import policy_state, weights_path, weights_sha256, write_weights
+
     zip_path = Path(zip_path)
     if zip_path.suffix != ".zip":
         zip_path = zip_path.with_name(zip_path.name + ".zip")
     n = int(model.num_timesteps if num_timesteps is None else num_timesteps)
-    meta = {**meta, "format": SIDECAR_FORMAT, "num_timesteps": n}
+    state = policy_state(model)
+    sha = weights_sha256(state)
+    meta = {**meta, "format": SIDECAR_FORMAT, "num_timesteps": n, "policy": policy_name(model),
+            "weights_sha256": sha}
     text = _meta_text(meta)
+    write_weights(state, weights_path(zip_path), text, sha)  # a stale pair is detected by the hash on load
     with atomic_path(zip_path, suffix=".tmp.zip") as tmp:
         model.save(str(tmp))
         with zipfile.ZipFile(tmp, "a") as zf:
@@ -99,6 +109,14 @@ def save_model(model: Any, zip_path: str | os.PathLike, meta: dict[str, Any],
         fsync_file(tmp)
     write_text_atomic(sidecar_path(zip_path), text)
     return zip_path
+
+
+def policy_name(model: Any) -> str | None:
+    """The SB3 alias ("MlpPolicy", ...) of ``model``'s policy class, None if it has none."""
+    for name, cls in getattr(type(model), "policy_aliases", {}).items():
+        if cls is type(model.policy):
+            return name
+    return None
 
 
 def embedded_meta(zip_path: str | os.PathLike) -> dict[str, Any] | None:
@@ -288,24 +306,111 @@ class LearnedPolicy:
         return {a: act[m] for m, a in enumerate(agents)}
 
 
+def check_reference_spec(meta: dict[str, Any], trust_code: bool, where: str) -> None:
+    """A ``module:Class`` reference in a model's metadata imports code the file names: refused
+    unless ``trust_code`` (registered names and "auto" are fine)."""
+    from baselines.registry import REFERENCE_POLICIES
+
+    ref = meta.get("reference")
+    if trust_code or ref in (None, "auto") or ref in REFERENCE_POLICIES:
+        return
+    from .safe_load import UnsafeModelError
+
+    raise UnsafeModelError(f"{where}: the metadata's reference policy {ref!r} is not a registered name; importing it "
+                           "would run code the file names (pass trust_code=True / --trust-model-code, or give the "
+                           "reference policy yourself)")
+
+
+def load_sb3_model(zip_path: str | os.PathLike, env: Any = None, device: str = "cpu", trust_code: bool = False,
+                   **attrs: Any) -> tuple[Any, dict[str, Any]]:
+    """(SB3 model, metadata) of a model zip: the one way nfair reads a model.
+
+    An nfair zip goes through :func:`training.safe_load.load_model` (nothing is unpickled;
+    the weights' hash is checked). A zip without nfair metadata, or one whose data cannot
+    be rebuilt, loads only with ``trust_code=True`` (SB3's own load, after one warning).
+
+    Raises:
+        UnsafeModelError: (a ValueError) the zip needs unpickling and ``trust_code`` is False.
+        ValueError: changed weights, an unreadable or incomplete file.
+    """
+    from .safe_load import UnsafeModelError, load_model, load_trusted
+
+    zip_path = Path(zip_path)
+    try:
+        meta = read_sidecar(zip_path)
+    except IncompleteModelError:
+        if not trust_code:
+            raise UnsafeModelError(f"{zip_path}: not saved by nfair (no metadata); loading it would unpickle its "
+                                   "contents, which can run any code. Pass trust_code=True (--trust-model-code) "
+                                   "only for a file you trust") from None
+        model = load_trusted(zip_path, None, env=env, device=device, **attrs)
+        algo = "sac" if type(model).__name__ == "SAC" else "ppo"
+        return model, {"algo": algo, "residual": False, "scenario": None, "env_kwargs": {}, "foreign": True,
+                       "weights_sha256": model.nfair_weights_sha256}
+    try:
+        return load_model(zip_path, meta, env=env, device=device, **attrs), meta
+    except UnsafeModelError:
+        if not trust_code:
+            raise
+        return load_trusted(zip_path, meta["algo"], env=env, device=device, **attrs), meta
+
+
 def load_policy(path: str | os.PathLike, reference: Any = None, device: str = "cpu",
-                num_threads: int | None = 1) -> LearnedPolicy:
-    """Load a saved model (run directory or ``.zip``) as a :class:`LearnedPolicy`.
+                num_threads: int | None = 1, trust_code: bool = False) -> LearnedPolicy:
+    """Load a saved model (run directory or ``.zip``) as a :class:`LearnedPolicy`, safely.
+
+    Nothing in the file is unpickled or imported (:func:`load_sb3_model`); the weights are
+    checked against the metadata's SHA-256 (``policy.weights_sha256``).
 
     Args:
         path: run directory (``DIR/model.zip``) or a model/checkpoint zip with its sidecar.
         reference: reference policy instance for residual models (default from the sidecar).
         device: torch device. num_threads: ``torch.set_num_threads`` (None leaves it).
+        trust_code: allow a foreign SB3 zip (SB3's own load, which unpickles it) and a
+            ``module:Class`` reference named in the metadata. Only for files you trust.
+
+    Raises:
+        UnsafeModelError: (a ValueError) the file needs code to load and ``trust_code`` is False.
+        ValueError: changed weights, an unreadable or incomplete model.
     """
     if num_threads is not None:
         import torch
 
         torch.set_num_threads(int(num_threads))
     zip_path = resolve_model_path(path)
-    meta = read_sidecar(zip_path)
-    try:
-        model = algo_class(meta["algo"]).load(str(zip_path), device=device)
-    except (zipfile.BadZipFile, AssertionError, KeyError, EOFError, ValueError, RuntimeError, TypeError,
-            pickle.UnpicklingError, OSError, zlib.error) as exc:
-        raise InputError("model", f"{zip_path}: cannot load the SB3 model ({type(exc).__name__}: {exc})") from None
-    return LearnedPolicy(model, meta, reference=reference)
+    model, meta = load_sb3_model(zip_path, device=device, trust_code=trust_code)
+    if reference is None and meta.get("residual"):
+        check_reference_spec(meta, trust_code, str(zip_path))
+    pol = LearnedPolicy(model, meta, reference=reference)
+    pol.weights_sha256 = getattr(model, "nfair_weights_sha256", None)
+    return pol
+
+
+def convert_model(zip_path: str | os.PathLike) -> tuple[Path, str]:
+    """Write ``<stem>.safetensors`` beside an nfair model zip and record the weights' SHA-256 in its metadata.
+
+    Loads through the safe path (weights from ``policy.pth``, ``weights_only``), then rewrites
+    the zip's embedded metadata and the sidecar (every other zip entry is copied byte for
+    byte). Returns (the safetensors path, the hash).
+    """
+    from .safe_load import load_model, weights_path, write_weights
+
+    zip_path = resolve_model_path(zip_path)
+    meta = read_sidecar(zip_path, warn=False)
+    stale = weights_path(zip_path)
+    if stale.exists() and "weights_sha256" not in meta:
+        stale.unlink()  # a safetensors without a recorded hash is not trusted: rebuilt from the zip
+    model = load_model(zip_path, meta)
+    state = {k: v.detach().cpu().contiguous().clone() for k, v in model.policy.state_dict().items()}
+    meta = {**meta, "policy": meta.get("policy") or policy_name(model), "weights_sha256": model.nfair_weights_sha256}
+    text = _meta_text(meta)
+    write_weights(state, weights_path(zip_path), text, meta["weights_sha256"])
+    with atomic_path(zip_path, suffix=".tmp.zip") as tmp:
+        with zipfile.ZipFile(zip_path) as src, zipfile.ZipFile(tmp, "w") as dst:
+            for info in src.infolist():
+                if info.filename != META_NAME:
+                    dst.writestr(info, src.read(info))
+            dst.writestr(META_NAME, text)
+        fsync_file(tmp)
+    write_text_atomic(sidecar_path(zip_path), text)
+    return weights_path(zip_path), meta["weights_sha256"]
