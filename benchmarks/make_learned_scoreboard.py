@@ -34,6 +34,7 @@ from make_scoreboard import COLUMNS, _cell, git_commit, up_to_date  # noqa: E402
 
 from nfair_env.fileio import write_json_atomic, write_text_atomic  # noqa: E402
 from training.evaluate import evaluate_suite  # noqa: E402
+from training.models import read_sidecar  # noqa: E402
 from training.scoreboard import PairedOptions, paired_differences, paired_table  # noqa: E402
 
 SUITES = ("atc5", "atc10", "atc20")
@@ -126,6 +127,11 @@ def markdown() -> str:
              "(policy − reference, mean ± 95% CI, wins/ties/losses; path efficiencies within 0.001 tie). "
              "Written by `python benchmarks/make_learned_scoreboard.py`.\n"]
     names = {n: d for n, _, d in MODELS} | dict(REFERENCES)
+    lines += ["| model | file | weights SHA-256 (first 16 hex digits) |", "|---|---|---|"]
+    for n, path, _ in MODELS:
+        if (ROOT / path).exists():
+            sha = read_sidecar(ROOT / path, warn=False).get("weights_sha256")
+            lines.append(f"| {names[n]} | `{path}` | {'`' + sha[:16] + '`' if sha else 'not recorded'} |")
     for suite in SUITES:
         refs = {n: r for n, _ in REFERENCES if (r := load(suite, n)) is not None}
         learned = [r for n, _, _ in MODELS if (r := load(suite, n)) is not None]

@@ -283,7 +283,8 @@ def test_train_save_load_evaluate(tmp_path, algo, residual, reference):
     assert len(lines) >= 2 and lines[-1]["timesteps"] == res.num_timesteps
     assert lines[0]["reference"]["episodes"] == 1 and "mean_path_efficiency" in lines[0]["policy"]
 
-    pol = load_policy(run)
+    # a module:Class reference in the metadata is not imported by the safe loader: give it
+    pol = load_policy(run, reference=GoalStub() if reference == STUB else None)
     assert pol.residual is residual and pol.name.endswith(algo)
     # the loaded policy acts exactly like the in-memory model
     mem = LearnedPolicy(res.model, meta)

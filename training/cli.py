@@ -7,6 +7,7 @@
     nfair scoreboard RESULTS.json ... --out DIR [--baseline nf]
     nfair select RUN_DIR --suite atc5-val
     nfair curves RUN_DIR [--out PNG]
+    nfair convert-models MODEL.zip ...
     nfair scenarios
     nfair export-bluesky SCENARIO [--seed S] [--n-aircraft N] [--scenario-options JSON] --out FILE.scn
 """
@@ -18,6 +19,9 @@ import sys
 from pathlib import Path
 
 from .options import MAX_SEED, int_at_least
+
+TRUST_HELP = ("allow a model zip that is not nfair's (or needs unpickling): SB3's own load runs code inside the file; "
+              "only for files you trust (docs/models.md)")
 
 
 def _scenario_options(args: argparse.Namespace) -> dict:
@@ -47,13 +51,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise ValueError("--episodes and --seed do not apply to --suite (a suite fixes its seeds; "
                              "--max-episodes limits them)")
         res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes,
-                             mode=args.mode)
+                             mode=args.mode, trust_code=args.trust_model_code)
     else:
         if args.max_episodes is not None:
             raise ValueError("--max-episodes applies to --suite only (use --episodes)")
         res = evaluate(args.policy, args.scenario or "paper5", 10 if args.episodes is None else args.episodes,
                        0 if args.seed is None else args.seed, args.out, _scenario_options(args), env_kwargs,
-                       mode=args.mode)
+                       mode=args.mode, trust_code=args.trust_model_code)
     print(format_table([res]))
     extra = {k: v for k, v in res["summary"].items() if k.startswith("policy.")}
     if extra:
@@ -96,12 +100,21 @@ def cmd_scoreboard(args: argparse.Namespace) -> int:
 def cmd_select(args: argparse.Namespace) -> int:
     from .select import select_best
 
-    out = select_best(args.run, args.suite, from_log=args.from_log)
+    out = select_best(args.run, args.suite, from_log=args.from_log, trust_code=args.trust_model_code)
     print("| model | path eff | LoS | collisions | arrival |\n|---|---|---|---|---|")
     for r in [{"model": "nf (reference)", **out["nf"]}, *out["candidates"]]:
         print(f"| {r['model']} | {r['mean_path_efficiency']:.4f} | {r['los_count']:.2f} | {r['collisions']:.2f} | "
               f"{r['arrival_rate']:.2f} |")
     print(f"\nbest: {out['best']['model']} -> {Path(args.run) / 'best_model.zip'}")
+    return 0
+
+
+def cmd_convert_models(args: argparse.Namespace) -> int:
+    from .models import convert_model
+
+    for m in args.models:
+        path, sha = convert_model(m)
+        print(f"{path}  sha256 {sha}")
     return 0
 
 
@@ -156,6 +169,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--out", default=None, help="directory for results.json")
     e.add_argument("--mode", default="auto", choices=["auto", "batched", "sequential"],
                    help="auto: batched policies fly all seeds of a scenario as one batch, others one env per seed")
+    e.add_argument("--trust-model-code", action="store_true", help=TRUST_HELP)
     e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("reproduce", help="reproduce the seed paper's section VI (figures + claims table)")
@@ -185,7 +199,13 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--from-log", action="store_true",
                     help="score checkpoints from the run's own evaluations on the suite (eval_log.jsonl, "
                          "--eval-suite) instead of re-running them")
+    se.add_argument("--trust-model-code", action="store_true", help=TRUST_HELP)
     se.set_defaults(func=cmd_select)
+
+    cv = sub.add_parser("convert-models", help="write <model>.safetensors beside nfair model zips and record their "
+                                               "weights' SHA-256 (safe: nothing is unpickled)")
+    cv.add_argument("models", nargs="+", help="model zips or run directories")
+    cv.set_defaults(func=cmd_convert_models)
 
     cu = sub.add_parser("curves", help="plot a run's training curves (eval_log.jsonl) -> RUN/curves.png")
     cu.add_argument("run", help="a run directory of nfair train")

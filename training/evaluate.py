@@ -35,6 +35,8 @@ import numpy as np
 
 from nfair_env.fileio import write_json_atomic
 
+from .provenance import provenance
+
 #: Scalar metrics shown in tables and scoreboards, with a short label and whether higher is better.
 TABLE_METRICS: list[tuple[str, str]] = [
     ("min_separation", "min sep"),
@@ -50,10 +52,10 @@ TABLE_METRICS: list[tuple[str, str]] = [
 ]
 
 
-def make_policy(spec: str):
+def make_policy(spec: str, trust_code: bool = False):
     """A policy from a registered name (:data:`baselines.registry.REFERENCE_NAMES`: "nf",
     "nf-forward", "nf-aircraft", "nf-aircraft-atc", "nf-aircraft-d10", "direct", "mvp", "mvp-3d") or a
-    saved-model path."""
+    saved-model path (loaded safely, :func:`training.models.load_policy`; ``trust_code`` as there)."""
     from baselines.registry import REFERENCE_POLICIES, make_reference_policy
 
     if spec in REFERENCE_POLICIES:
@@ -64,7 +66,7 @@ def make_policy(spec: str):
             raise ValueError(f"--policy: saved model {spec!r} does not exist")
         from .models import load_policy
 
-        return load_policy(p)
+        return load_policy(p, trust_code=trust_code)
     raise ValueError(f"--policy must be one of {', '.join(REFERENCE_POLICIES)} or a path to a saved model .zip, "
                      f"got {spec!r}")
 
@@ -221,6 +223,7 @@ def evaluate_seeds(
     mode: str = "auto",
     policy: Any = None,
     progress: Any = None,
+    trust_code: bool = False,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The one evaluator: per-seed episode records of ``policy_spec`` on ``scenario``.
 
@@ -231,6 +234,7 @@ def evaluate_seeds(
         mode: "auto" (batched if the policy is, else sequential), "batched" or "sequential".
         policy: an already made policy for the sequential path (default: make one).
         progress: a tqdm bar to advance by one per episode, or None.
+        trust_code: :func:`make_policy`'s.
 
     Returns:
         (episodes, batches): the records in seed order (:func:`run_episode`'s or
@@ -243,7 +247,7 @@ def evaluate_seeds(
 
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    policy = policy if policy is not None else make_policy(policy_spec)
+    policy = policy if policy is not None else make_policy(policy_spec, trust_code)
     batched = is_batched(policy) if mode == "auto" else mode == "batched"
     if batched and not is_batched(policy):
         raise ValueError(f"mode 'batched': policy {policy_spec!r} has no batched interface")
@@ -329,11 +333,13 @@ def evaluate(
     env_kwargs: dict[str, Any] | None = None,
     progress: bool = True,
     mode: str = "auto",
+    trust_code: bool = False,
 ) -> dict[str, Any]:
     """Run ``episodes`` seeded episodes (seeds seed, seed+1, ...) and summarise them.
 
     ``mode``: :func:`evaluate_seeds`'s (batched policies run as one batch by default).
-    Writes ``out_dir/results.json`` atomically (per-episode metrics, summary) if given.
+    ``trust_code``: :func:`make_policy`'s. Writes ``out_dir/results.json`` atomically
+    (per-episode metrics, summary, :func:`training.provenance.provenance`) if given.
     """
     from nfair_env.validation import require_int
 
@@ -341,7 +347,7 @@ def evaluate(
     require_int("seed", seed, min_value=0, max_value=2**32 - 1 - episodes)
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    policy = make_policy(policy_spec)
+    policy = make_policy(policy_spec, trust_code)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
     _check_scenario(scenario, scenario_options)  # a bad scenario fails before the progress bar shows
     t0 = time.perf_counter()
@@ -363,6 +369,7 @@ def evaluate(
         "batched": bool(batches),
         "batches": batches,
         "wall_s": time.perf_counter() - t0,
+        "provenance": provenance(policy),
     }
     if out_dir is not None:
         write_json_atomic(Path(out_dir) / "results.json", result)
@@ -372,12 +379,14 @@ def evaluate(
 def evaluate_suite(
     policy_spec: str, suite: str, out_dir: str | Path | None = None, progress: bool = True,
     env_kwargs: dict[str, Any] | None = None, max_episodes: int | None = None, mode: str = "auto",
+    trust_code: bool = False,
 ) -> dict[str, Any]:
     """Evaluate on a named suite (:mod:`training.suites`): its scenarios and fixed seeds.
 
     Each suite entry is one :func:`evaluate_seeds` call (one batch for a batched policy).
     Writes ``out_dir/results.json`` (scenario = the suite name; each episode records its
-    scenario) if given. ``max_episodes`` truncates each entry's seed list (for quick looks).
+    scenario, and the provenance) if given. ``max_episodes`` truncates each entry's seed list
+    (for quick looks). ``trust_code``: :func:`make_policy`'s.
     """
     from .suites import get_suite
 
@@ -387,7 +396,7 @@ def evaluate_suite(
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     entries = get_suite(suite)
-    policy = make_policy(policy_spec)
+    policy = make_policy(policy_spec, trust_code)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
     eps: list[dict[str, Any]] = []
     batches: list[dict[str, Any]] = []
@@ -396,7 +405,7 @@ def evaluate_suite(
     try:
         for k, entry in enumerate(entries):
             # a batched policy is made fresh per entry (its memory and counters cover one batch)
-            pol = policy if k == 0 or not is_batched(policy) else make_policy(policy_spec)
+            pol = policy if k == 0 or not is_batched(policy) else make_policy(policy_spec, trust_code)
             e_eps, e_batches = evaluate_seeds(policy_spec, entry.scenario, entry.seeds[: max_episodes or None],
                                               entry.scenario_options, {**entry.env_kwargs, **env_kwargs}, mode,
                                               policy=pol, progress=bar)
@@ -413,6 +422,7 @@ def evaluate_suite(
         "policy": policy_spec, "scenario": suite, "suite": [e.__dict__ | {"seeds": list(e.seeds)} for e in entries],
         "env_kwargs": env_kwargs or {}, "seeds": [0, len(eps) - 1], "summary": summarise(eps, batches),
         "episodes": eps, "batched": bool(batches), "batches": batches, "wall_s": time.perf_counter() - t0,
+        "provenance": provenance(policy),
     }
     if out_dir is not None:
         write_json_atomic(Path(out_dir) / "results.json", result)

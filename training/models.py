@@ -23,6 +23,7 @@ loads only with ``trust_code=True``. See ``docs/models.md``.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import warnings
@@ -98,12 +99,14 @@ def save_model(model: Any, zip_path: str | os.PathLike, meta: dict[str, Any],
     n = int(model.num_timesteps if num_timesteps is None else num_timesteps)
     state = policy_state(model)
     sha = weights_sha256(state)
-    meta = {**meta, "format": SIDECAR_FORMAT, "num_timesteps": n, "policy": policy_name(model),
-            "weights_sha256": sha}
-    text = _meta_text(meta)
-    write_weights(state, weights_path(zip_path), text, sha)  # a stale pair is detected by the hash on load
     with atomic_path(zip_path, suffix=".tmp.zip") as tmp:
         model.save(str(tmp))
+        with zipfile.ZipFile(tmp) as zf:
+            data_sha = hashlib.sha256(zf.read("data")).hexdigest()
+        meta = {**meta, "format": SIDECAR_FORMAT, "num_timesteps": n, "policy": policy_name(model),
+                "weights_sha256": sha, "data_sha256": data_sha}
+        text = _meta_text(meta)
+        write_weights(state, weights_path(zip_path), text, sha)  # a stale pair fails the hash check on load
         with zipfile.ZipFile(tmp, "a") as zf:
             zf.writestr(META_NAME, text)
         fsync_file(tmp)
@@ -400,9 +403,12 @@ def convert_model(zip_path: str | os.PathLike) -> tuple[Path, str]:
     stale = weights_path(zip_path)
     if stale.exists() and "weights_sha256" not in meta:
         stale.unlink()  # a safetensors without a recorded hash is not trusted: rebuilt from the zip
-    model = load_model(zip_path, meta)
+    model = load_model(zip_path, meta)  # checks the recorded hashes, if any
     state = {k: v.detach().cpu().contiguous().clone() for k, v in model.policy.state_dict().items()}
-    meta = {**meta, "policy": meta.get("policy") or policy_name(model), "weights_sha256": model.nfair_weights_sha256}
+    with zipfile.ZipFile(zip_path) as zf:
+        data_sha = hashlib.sha256(zf.read("data")).hexdigest()
+    meta = {**meta, "policy": meta.get("policy") or policy_name(model), "weights_sha256": model.nfair_weights_sha256,
+            "data_sha256": data_sha}
     text = _meta_text(meta)
     write_weights(state, weights_path(zip_path), text, meta["weights_sha256"])
     with atomic_path(zip_path, suffix=".tmp.zip") as tmp:

@@ -15,6 +15,9 @@ entry, so a crafted zip runs any code at load time. :func:`load_model` never doe
   the metadata's hash (a format without code), else from the zip's ``policy.pth``; every
   ``.pth`` is read with ``torch.load(weights_only=True)`` (tensors and plain containers
   only: a pickled global is refused).
+* the SHA-256 of the ``data`` entry must equal the metadata's ``data_sha256`` when recorded
+  (a payload slipped into any entry is reported; even with the hash updated too, an entry
+  of :data:`REBUILT_KEYS` is never read and any other serialized entry is refused).
 * the SHA-256 of the policy weights (:func:`weights_sha256`, over names, dtypes, shapes and
   bytes, whatever the file format) must equal the metadata's ``weights_sha256`` when it is
   recorded; changed weights are an error.
@@ -339,10 +342,11 @@ def _choose_weights(zip_path: Path, entries: dict[str, bytes], meta: dict[str, A
     if wp.is_file():
         state, _ = read_weights(wp)
         sha = weights_sha256(state)
-        if want is None or sha == want:
-            return state, sha, str(wp)
-        warnings.warn(f"{wp}: its weights do not match {zip_path.name}'s recorded hash (a stale or changed "
-                      "file); using the zip's policy.pth", stacklevel=3)
+        if want is not None and sha != want:
+            raise InputError("model", f"{wp}: the policy weights were changed: their SHA-256 is {sha}, "
+                                      f"{zip_path.name}'s metadata records {want} (or an interrupted save left "
+                                      "another model's weights: save or convert again)")
+        return state, sha, str(wp)
     if "policy.pth" not in entries:
         raise InputError("model", f"{zip_path}: no 'policy.pth' entry (truncated or not an SB3 model)")
     state = torch_load_safe(entries["policy.pth"], f"{zip_path}:policy.pth", device)
@@ -383,6 +387,14 @@ def load_model(zip_path: str | Path, meta: dict[str, Any], env: Any = None, devi
     algo_cls = algo_class(meta["algo"])
     entries = read_zip(zip_path)
     data = parse_data(entries["data"], where)
+    for key, value in data.items():  # named before anything else: what the zip tried to smuggle in
+        if key not in REBUILT_KEYS and is_serialized(value):
+            raise UnsafeModelError(f"{where}: data entry {key!r} is serialized code (a cloudpickle) that nfair "
+                                   "cannot rebuild from the model's metadata; refused, nothing was unpickled")
+    want = meta.get("data_sha256")
+    if want is not None and hashlib.sha256(entries["data"]).hexdigest() != want:
+        raise InputError("model", f"{where}: the zip's 'data' entry was changed after nfair saved it (its SHA-256 "
+                                  "differs from the metadata's data_sha256); refused, nothing was unpickled")
     if spaces is None:
         spaces = (env.observation_space, env.action_space) if env is not None else spaces_from_meta(meta)
     data = rebuild_data(data, meta, algo_cls, spaces, where)

@@ -204,6 +204,17 @@ def plot_scoreboard(results: list[dict[str, Any]], path: str | Path) -> Path:
     return Path(path)
 
 
+def model_hash_lines(results: list[dict[str, Any]]) -> list[str]:
+    """Markdown naming the exact model of each learned row: its weights' SHA-256 (first 12 hex digits)."""
+    from .provenance import short_hash
+
+    seen = {r["policy"]: h for r in results if (h := short_hash(r)) is not None}
+    if not seen:
+        return []
+    return ["\nModels (SHA-256 of the policy weights, first 12 hex digits): "
+            + ", ".join(f"`{p}` {h}" for p, h in seen.items())]
+
+
 def scoreboard(paths: list[str | Path], out_dir: str | Path, baseline: str = "nf",
                options: PairedOptions | None = None) -> str:
     """Markdown scoreboard of ``paths`` (also written to OUT/scoreboard.md, plot to OUT/scoreboard.png).
@@ -214,7 +225,8 @@ def scoreboard(paths: list[str | Path], out_dir: str | Path, baseline: str = "nf
     results = load_results(paths)
     check_baseline(results, baseline)
     results.sort(key=lambda r: (r["scenario"], r["policy"] != baseline, r["policy"]))
-    md = "\n".join([format_table(results, TABLE_METRICS), *paired_table(results, baseline, options)])
+    md = "\n".join([format_table(results, TABLE_METRICS), *paired_table(results, baseline, options),
+                    *model_hash_lines(results)])
     out = Path(out_dir)
     write_text_atomic(out / "scoreboard.md", md + "\n")
     plot_scoreboard(results, out / "scoreboard.png")

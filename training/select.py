@@ -27,6 +27,7 @@ from .evaluate import evaluate_suite
 from nfair_env.validation import InputError
 
 from .models import embedded_meta, is_complete_model, read_sidecar, sidecar_path
+from .safe_load import weights_path
 from .train import list_checkpoints
 
 
@@ -50,9 +51,10 @@ def _log_scores(run: Path, suite: str) -> dict[int, dict[str, float]]:
 
 
 def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = True,
-                from_log: bool = False) -> dict[str, Any]:
+                from_log: bool = False, trust_code: bool = False) -> dict[str, Any]:
     """Evaluate a run's checkpoints and final model on ``suite`` (or read their evaluations from
-    the run's ``eval_log.jsonl``, ``from_log``); copy the best to best_model.zip."""
+    the run's ``eval_log.jsonl``, ``from_log``); copy the best to best_model.zip (with its
+    safetensors weights, if any). Models load safely (``trust_code``: :func:`training.models.load_policy`'s)."""
     run = Path(run_dir)
     if not run.is_dir():
         raise InputError("run", f"{run}: not a run directory")
@@ -77,7 +79,8 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
                 continue
             rows.append({"model": str(c.relative_to(run)), **logged[n]})
             continue
-        rows.append({"model": str(c.relative_to(run)), **_score(evaluate_suite(str(c), suite, progress=progress))})
+        rows.append({"model": str(c.relative_to(run)),
+                     **_score(evaluate_suite(str(c), suite, progress=progress, trust_code=trust_code))})
     if not rows:
         raise InputError("run", f"{run}: no checkpoint has an evaluation on {suite} in eval_log.jsonl "
                                 "(train with --eval-suite, or select without --from-log)")
@@ -87,8 +90,14 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
     src = run / best["model"]
     meta = read_sidecar(src, warn=False)
     # the zip holds its metadata, so best_model.zip is complete the moment it appears
+    best_weights = weights_path(run / "best_model.zip")
+    if best_weights.exists():  # a previous selection's weights: gone before the new zip appears
+        best_weights.unlink()
     with atomic_path(run / "best_model.zip", suffix=".tmp.zip") as tmp:
         shutil.copyfile(src, tmp)
+    if weights_path(src).is_file():
+        with atomic_path(best_weights, suffix=".tmp.safetensors") as tmp:
+            shutil.copyfile(weights_path(src), tmp)
     if embedded_meta(src) is None:  # an older zip: its sidecar is the only copy
         with atomic_path(sidecar_path(run / "best_model.zip")) as tmp:
             shutil.copyfile(sidecar_path(src), tmp)

@@ -355,7 +355,7 @@ def _replay_buffer_path(ckpt_dir: Path, timesteps: int) -> Path:
 def train(config: Any = None, out_dir: str | os.PathLike = "runs/ppo", resume: bool = False, *,
           progress_bar: bool = False, tensorboard: bool = True, callbacks: Sequence[Any] | None = None,
           save_replay_buffer: bool = False, torch_threads: int | None = 1, verbose: int = 0,
-          **fields: Any) -> TrainResult:
+          trust_code: bool = False, **fields: Any) -> TrainResult:
     """Train the policy a :class:`~training.config.TrainConfig` describes.
 
     Args:
@@ -363,7 +363,7 @@ def train(config: Any = None, out_dir: str | os.PathLike = "runs/ppo", resume: b
             plus the residual's ``scale``, ``obs_includes_nf_action``, ``safety_sep`` and
             ``safety_case2`` together with ``residual=True``, as before the config existed).
         out_dir, resume, progress_bar, tensorboard, callbacks, save_replay_buffer,
-        torch_threads, verbose: how to run it (see :func:`_train_run`).
+        torch_threads, verbose, trust_code: how to run it (see :func:`_train_run`).
 
     Returns:
         A :class:`TrainResult`.
@@ -397,7 +397,7 @@ def train(config: Any = None, out_dir: str | os.PathLike = "runs/ppo", resume: b
         log_std_init=config.log_std_init, algo_kwargs=config.algo_kwargs, policy_kwargs=config.policy_kwargs,
         progress_bar=progress_bar, tensorboard=tensorboard, callbacks=callbacks,
         save_replay_buffer=save_replay_buffer, torch_threads=torch_threads, verbose=verbose, config=config,
-        eval_suite=config.eval_suite,
+        eval_suite=config.eval_suite, trust_code=trust_code,
     )
 
 
@@ -434,6 +434,7 @@ def _train_run(
     verbose: int = 0,
     config: Any = None,
     eval_suite: str | None = None,
+    trust_code: bool = False,
 ) -> TrainResult:
     """The training loop behind :func:`train`, one keyword per setting, already validated by the
     :class:`~training.config.TrainConfig` that :func:`train` builds (call :func:`train`).
@@ -477,6 +478,9 @@ def _train_run(
             (``checkpoints/replay_buffer.pkl``, the latest only) and reload it on resume.
         torch_threads: ``torch.set_num_threads`` (None leaves it).
         verbose: SB3 verbosity.
+        trust_code: resume: allow a checkpoint that needs unpickling, and a ``module:Class``
+            reference recorded in it that differs from ``reference`` (see
+            :func:`training.models.load_sb3_model`; the checkpoint is read safely otherwise).
 
     Returns:
         A :class:`TrainResult`. On Ctrl-C or SIGTERM a checkpoint of the steps trained on is
@@ -523,6 +527,10 @@ def _train_run(
         env_kwargs_full = dict(meta["env_kwargs"])
         n_envs, seed = int(meta["n_envs"]), int(meta["seed"])
         reference_spec = meta.get("reference") or reference
+        if reference_spec != reference:  # a reference the checkpoint names, not the caller
+            from .models import check_reference_spec
+
+            check_reference_spec(meta, trust_code, str(start_from))
     else:
         env_kwargs_full = {**DEFAULT_ENV_KWARGS, **dict(env_kwargs or {})}
         reference_spec = reference
@@ -571,7 +579,9 @@ def _train_run(
 
     if start_from is not None:
         custom = {"tensorboard_log": tb, "verbose": verbose}
-        model = Algo.load(str(start_from), env=venv_m, device="cpu", **custom)
+        from .models import load_sb3_model
+
+        model, _ = load_sb3_model(start_from, env=venv_m, device="cpu", trust_code=trust_code, **custom)
         # the count of trained-on steps recorded at the save (PPO: without a half rollout)
         model.num_timesteps = int(meta.get("num_timesteps", model.num_timesteps))
         venv.seed(int(seed) + int(model.num_timesteps))  # a fresh, deterministic reset stream
@@ -785,6 +795,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--reference", default=None,
                         help="reference policy: auto, nf, direct or module:Class (residual runs, and the comparison "
                              "in evaluations; default auto)")
+    parser.add_argument("--trust-model-code", action="store_true",
+                        help="--resume: allow a checkpoint that needs unpickling or names a module:Class reference "
+                             "(runs code from the files; only for files you trust, docs/models.md)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--no-tensorboard", action="store_true", help="no TensorBoard logs")
     parser.add_argument("--verbose", type=int_at_least(0, 2), default=0)
@@ -844,7 +857,7 @@ def run_train(args: argparse.Namespace) -> int:
         eval_suite=args.eval_suite,
     )
     res = train(config, out_dir=args.out, resume=args.resume, progress_bar=not args.no_progress,
-                tensorboard=not args.no_tensorboard, verbose=args.verbose)
+                tensorboard=not args.no_tensorboard, verbose=args.verbose, trust_code=args.trust_model_code)
     if res.interrupted:
         print(f"interrupted at {res.num_timesteps} timesteps; checkpoint {res.checkpoint}; "
               f"continue with --resume --out {res.out_dir}")
@@ -854,12 +867,15 @@ def run_train(args: argparse.Namespace) -> int:
         last = res.evaluations[-1]
         print("eval:", json.dumps({"policy": last["policy"], "reference": last["reference"]}, indent=1))
     if args.final_episodes:
+        # a module:Class reference was named on this command line: this run's own model may import it
         print(final_scoreboard(res.model_path, args.scenario, args.out, args.final_episodes,
-                               {"n_aircraft": args.n_aircraft} if args.n_aircraft is not None else {}))
+                               {"n_aircraft": args.n_aircraft} if args.n_aircraft is not None else {},
+                               trust_code=args.trust_model_code or ":" in reference))
     return 0
 
 
-def final_scoreboard(model_path, scenario, out_dir, episodes: int, scenario_options: dict, seed: int = 10_000) -> str:
+def final_scoreboard(model_path, scenario, out_dir, episodes: int, scenario_options: dict, seed: int = 10_000,
+                     trust_code: bool = False) -> str:
     """Score the trained model, NF and direct-to-goal on ``episodes`` held-out seeds (from 10,000)
     of the training scenario; writes OUT/final/<policy>/results.json and OUT/scoreboard.{md,png}."""
     from .evaluate import evaluate
@@ -868,6 +884,7 @@ def final_scoreboard(model_path, scenario, out_dir, episodes: int, scenario_opti
     out = Path(out_dir)
     paths = []
     for name, spec in (("model", str(model_path)), ("nf", "nf"), ("direct", "direct")):
-        evaluate(spec, scenario, episodes, seed, out / "final" / name, scenario_options, progress=False)
+        evaluate(spec, scenario, episodes, seed, out / "final" / name, scenario_options, progress=False,
+                 trust_code=trust_code)
         paths.append(out / "final" / name / "results.json")
     return scoreboard(paths, out, baseline="nf")
