@@ -341,11 +341,11 @@ def load_sb3_model(zip_path: str | os.PathLike, env: Any = None, device: str = "
     zip_path = Path(zip_path)
     try:
         meta = read_sidecar(zip_path)
-    except IncompleteModelError:
+    except IncompleteModelError as exc:
         if not trust_code:
-            raise UnsafeModelError(f"{zip_path}: not saved by nfair (no metadata); loading it would unpickle its "
-                                   "contents, which can run any code. Pass trust_code=True (--trust-model-code) "
-                                   "only for a file you trust") from None
+            raise UnsafeModelError(f"{exc.args[0] if exc.args else exc}. Without nfair's metadata, loading it would "
+                                   "unpickle its contents, which can run any code: pass trust_code=True "
+                                   "(--trust-model-code) only for a file you trust") from None
         model = load_trusted(zip_path, None, env=env, device=device, **attrs)
         algo = "sac" if type(model).__name__ == "SAC" else "ppo"
         return model, {"algo": algo, "residual": False, "scenario": None, "env_kwargs": {}, "foreign": True,

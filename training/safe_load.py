@@ -170,9 +170,11 @@ def torch_load_safe(raw: bytes, where: str, device: str = "cpu") -> Any:
         return torch.load(io.BytesIO(raw), map_location=device, weights_only=True)
     except (pickle.UnpicklingError, RuntimeError, EOFError, ValueError, TypeError, AttributeError,
             ImportError, zipfile.BadZipFile, UnicodeDecodeError) as exc:
-        first = " ".join(str(exc).split())[:300]
-        raise UnsafeModelError(f"{where}: refused, not plain weights (torch.load(weights_only=True): "
-                               f"{type(exc).__name__}: {first})") from None
+        text = re.sub(r"\x1b\[[0-9;]*m", "", str(exc))
+        glob = re.search(r"Unsupported global: GLOBAL ([\w.]+)", text)
+        why = (f"it holds a pickled global {glob.group(1)} (code)" if glob
+               else f"{type(exc).__name__}: {' '.join(text.split())[:200]}")
+        raise UnsafeModelError(f"{where}: refused, not plain weights (torch.load(weights_only=True): {why})") from None
 
 
 def parse_data(raw: bytes, where: str) -> dict[str, Any]:
