@@ -148,6 +148,23 @@ def require_int(
     return n
 
 
+#: What every reset seed must be, in every view (one message for every bad seed).
+SEED_RULE = "None or an integer >= 0 (a sequence of seeds: one such value per copy)"
+
+
+def require_seed(value: Any, name: str = "seed") -> int | None:
+    """A reset seed: None or an integer >= 0 (not bool, not float).
+
+    Raises:
+        InputError: (a ValueError) the same message for every bad seed, in every view.
+    """
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or int(value) < 0:
+        raise InputError(name, f"{name} must be {SEED_RULE}, got {describe(value)}")
+    return int(value)
+
+
 def require_bool(name: str, value: Any) -> bool:
     """``True`` or ``False`` (not 0/1, not "yes"/"no")."""
     if not isinstance(value, (bool, np.bool_)):

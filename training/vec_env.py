@@ -189,6 +189,9 @@ class NfairVecEnv(VecEnv):
         Returns ``[seed] * num_envs`` as SB3 expects one entry per slot (the copies draw
         their own reset seeds from ``SeedSequence(seed).spawn(n_envs)``).
         """
+        from nfair_env.validation import require_seed
+
+        seed = require_seed(seed)
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0])
         self._seed_value = int(seed)

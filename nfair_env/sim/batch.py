@@ -102,17 +102,17 @@ def _norm3(v: np.ndarray) -> np.ndarray:
 
 def _seed_list(seed: int | Sequence[int] | None, k: int) -> list[int | None]:
     """Per-copy seeds for ``k`` copies from None, an int (s + b) or a sequence of k ints."""
+    from ..validation import SEED_RULE, InputError, require_seed
+
     if seed is None:
         return [None] * k
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        return [int(seed) + b for b in range(k)]
+    if not isinstance(seed, (list, tuple, range, np.ndarray)) or (isinstance(seed, np.ndarray) and seed.ndim == 0):
+        s = require_seed(seed.item() if isinstance(seed, np.ndarray) else seed)
+        return [s + b for b in range(k)]
     seeds = list(seed)
     if len(seeds) != k:
-        raise ValueError(f"seed must be None, an int or a sequence of {k} ints, got {len(seeds)} seeds")
-    for s in seeds:
-        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
-            raise ValueError(f"every seed must be None or an integer >= 0, got {s!r}")
-    return [None if s is None else int(s) for s in seeds]
+        raise InputError("seed", f"seed must be {SEED_RULE}, got {len(seeds)} seeds for {k} copies")
+    return [require_seed(s) for s in seeds]
 
 
 class Simulator:

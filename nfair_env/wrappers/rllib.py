@@ -123,6 +123,10 @@ def shared_policy_ppo_config(
     Returns:
         a ``PPOConfig``; ``.build_algo()`` makes the algorithm.
     """
+    from nfair_env.validation import require_seed
+
+    seed = require_seed(seed)  # before ray is needed: the same error as every other bad seed
+
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec

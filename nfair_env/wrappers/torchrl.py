@@ -30,6 +30,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase, PettingZooWrapper
 
 import nfair_env
+from nfair_env.validation import require_seed
 
 #: The TorchRL group holding every aircraft.
 GROUP = "aircraft"
@@ -88,7 +89,7 @@ class NfairTorchRLEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([]))
         self.par_env = nfair_env.parallel_env(scenario=scenario, **kwargs)
         self.return_state = bool(return_state)
-        self._seed = seed
+        self._seed = require_seed(seed)
         pe = self.par_env
         n = pe.n_slots
         a0 = pe.possible_agents[0]
@@ -169,7 +170,7 @@ class NfairTorchRLEnv(EnvBase):
         return self._td(out)
 
     def _set_seed(self, seed: int | None):
-        self._seed = seed
+        self._seed = require_seed(seed)
         return seed
 
 
@@ -207,7 +208,7 @@ class NfairTorchRLVectorEnv(EnvBase):
         b, n = self.venv.num_envs, self.venv.n_aircraft
         super().__init__(device=device, batch_size=torch.Size([b]))
         self.return_state = bool(return_state)
-        self._seed = seed
+        self._seed = require_seed(seed)
         self.n_agents = n
         ob = self.venv.single_observation_space
         dev = self.device
@@ -292,5 +293,5 @@ class NfairTorchRLVectorEnv(EnvBase):
         return out
 
     def _set_seed(self, seed: int | None):
-        self._seed = seed
+        self._seed = require_seed(seed)
         return seed
