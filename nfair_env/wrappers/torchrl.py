@@ -37,6 +37,7 @@ from torchrl.envs import EnvBase, PettingZooWrapper
 import nfair_env
 from nfair_env.rewards import TERM_INDEX
 from nfair_env.sim.batch import ARRIVED, COLLISION, LEFT_WORKSPACE, OUTCOME_NAMES
+from nfair_env.validation import require_seed
 
 #: The TorchRL group holding every aircraft.
 GROUP = "aircraft"
@@ -145,7 +146,7 @@ class NfairTorchRLEnv(EnvBase):
         self.par_env = nfair_env.parallel_env(scenario=scenario, **kwargs)
         self.return_state = bool(return_state)
         self.safety_info = bool(safety_info)
-        self._seed = seed
+        self._seed = require_seed(seed)
         pe = self.par_env
         n = pe.n_slots
         a0 = pe.possible_agents[0]
@@ -251,7 +252,7 @@ class NfairTorchRLEnv(EnvBase):
         return self._td(out)
 
     def _set_seed(self, seed: int | None):
-        self._seed = seed
+        self._seed = require_seed(seed)
         return seed
 
 
@@ -294,7 +295,7 @@ class NfairTorchRLVectorEnv(EnvBase):
         super().__init__(device=device, batch_size=torch.Size([b]))
         self.return_state = bool(return_state)
         self.safety_info = bool(safety_info)
-        self._seed = seed
+        self._seed = require_seed(seed)
         self.n_agents = n
         self.group_map = {GROUP: [f"aircraft_{i}" for i in range(n)]}
         self._views: dict[int, Any] = {}
@@ -388,7 +389,7 @@ class NfairTorchRLVectorEnv(EnvBase):
         return out
 
     def _set_seed(self, seed: int | None):
-        self._seed = seed
+        self._seed = require_seed(seed)
         return seed
 
     def render(self, mode: str = "rgb_array", copy: int = 0) -> np.ndarray:
