@@ -189,6 +189,9 @@ class NfairVecEnv(VecEnv):
         Returns ``[seed] * num_envs`` as SB3 expects one entry per slot (the copies draw
         their own reset seeds from ``SeedSequence(seed).spawn(n_envs)``).
         """
+        from nfair_env.validation import require_seed
+
+        seed = require_seed(seed)
         if seed is None:
             seed = int(np.random.SeedSequence().generate_state(1)[0])
         self._seed_value = int(seed)
@@ -257,7 +260,7 @@ class NfairVecEnv(VecEnv):
             acts = hook.transform(sim, held)
             if self.action_transform is not None:
                 acts = self.action_transform(sim, acts)
-            out = sim._step(np.asarray(acts, dtype=np.float64))
+            out = sim.step_validated(np.asarray(acts, dtype=np.float64))
             r = hook.reward(sim, out, out.rewards).reshape(-1)
             if total is None:
                 total = np.array(r, dtype=np.float64)

@@ -112,17 +112,17 @@ def _norm3(v: np.ndarray) -> np.ndarray:
 
 def _seed_list(seed: int | Sequence[int] | None, k: int) -> list[int | None]:
     """Per-copy seeds for ``k`` copies from None, an int (s + b) or a sequence of k ints."""
+    from ..validation import SEED_RULE, InputError, require_seed
+
     if seed is None:
         return [None] * k
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        return [int(seed) + b for b in range(k)]
+    if not isinstance(seed, (list, tuple, range, np.ndarray)) or (isinstance(seed, np.ndarray) and seed.ndim == 0):
+        s = require_seed(seed.item() if isinstance(seed, np.ndarray) else seed)
+        return [s + b for b in range(k)]
     seeds = list(seed)
     if len(seeds) != k:
-        raise ValueError(f"seed must be None, an int or a sequence of {k} ints, got {len(seeds)} seeds")
-    for s in seeds:
-        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
-            raise ValueError(f"every seed must be None or an integer >= 0, got {s!r}")
-    return [None if s is None else int(s) for s in seeds]
+        raise InputError("seed", f"seed must be {SEED_RULE}, got {len(seeds)} seeds for {k} copies")
+    return [require_seed(s) for s in seeds]
 
 
 class Simulator:
@@ -431,9 +431,11 @@ class Simulator:
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.n_aircraft}, 3), got {a.shape}")
         if _cnz(np.isfinite(a)) != a.size:
             raise ValueError("actions must be finite (no NaN or inf)")
-        return self._step(a)
+        return self.step_validated(a)
 
-    def _step(self, a: np.ndarray) -> StepOutput:
+    def step_validated(self, a: np.ndarray) -> StepOutput:
+        """:meth:`step` for a view that has already checked its actions: (B, N, 3) float64,
+        finite (the view's own checks name its own arguments). The core's one public step."""
         reset_now = self._pending_reset.copy()
         stepping = None
         if _cnz(reset_now):
