@@ -210,7 +210,7 @@ class ScenarioBatch:
                        max_steps: Sequence[int] | None = None) -> "ScenarioBatch":
         """Stack B scenarios (same N, dt and units)."""
         sc0 = scenarios[0]
-        out = cls(len(scenarios), sc0.n_aircraft, sc0.dt, sc0.units)
+        out = cls(len(scenarios), sc0.n_slots, sc0.dt, sc0.units)
         for b, sc in enumerate(scenarios):
             out.set_copy(b, sc, sensing_radius, None if max_steps is None else int(max_steps[b]))
         return out
