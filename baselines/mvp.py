@@ -489,6 +489,7 @@ class _Memory:
     vs: np.ndarray = None  # (B*N,) commanded vertical speed
     alt: np.ndarray = None  # (B*N,) target altitude
     scenario_id: np.ndarray = None  # (B,)
+    ordered: bool = False  # pairs keyed (ownship, intruder) by the last call (else unordered, gi < gj)
 
     def __post_init__(self) -> None:
         bn = self.shape[0] * self.shape[1]
@@ -595,7 +596,8 @@ class MVPPolicy:
         self.stats = MVPStats()
 
     def controls(self, traffic: Traffic, scenarios: ScenarioBatch, step_time: float | None = None,
-                 dv_scale: np.ndarray | None = None) -> np.ndarray:
+                 dv_scale: np.ndarray | None = None, lookahead: np.ndarray | None = None,
+                 three_d: np.ndarray | None = None) -> np.ndarray:
         """(B, N, 3) physical controls [u, w, omega] (zeros where inactive).
 
         Args:
@@ -608,6 +610,19 @@ class MVPPolicy:
                 aircraft of a pair the whole horizontal dv, so 0.5 on both resolves a pair
                 once rather than twice; a learned schedule picks it, :mod:`training.schedule`).
                 None: 1 (BlueSky's MVP).
+            lookahead: optional (B, N) finite lookaheads > 0 (time units), one per aircraft
+                (Ribeiro et al. 2022's tuned look-ahead; a learned schedule picks it). An
+                aircraft resolves a conflict pair only if the pair's time to loss of separation
+                is within its own lookahead (BlueSky's per-ownship ``dtlookahead``), with its own
+                lookahead in MVP's vertical rule and the 3D altitude target. Where the flying
+                aircraft of every copy share one value, this is the plain resolver with that
+                lookahead (bit for bit); otherwise the pairs are taken per ownship (ordered, as
+                under surveillance), each aircraft applying its own share. Detection runs at
+                the copy's largest lookahead and is filtered per ownship, which is exact in SI
+                (absolute detection floors). None: ``options.lookahead`` or the scenario's.
+            three_d: optional (B, N) bools: True where the aircraft flies MVP's 3D command
+                (``"3d"``: vertical speed and altitude target from MVP too), False where the
+                horizontal one (track and speed only). None: ``options.method`` for all.
 
         Returns:
             (B, N, 3) float64 in the scenario's units, within the aircraft limits.
@@ -630,6 +645,10 @@ class MVPPolicy:
         si = scenarios.units == "si"
         unit = 1.0 if si else float(np.max(scenarios.sep_h)) / SEP_H_ENROUTE_M
         copy_of = np.arange(bn) // n
+        look_own = None  # (B*N,) per-aircraft lookaheads where they differ within a copy
+        if lookahead is not None:
+            look_b, look_own = _per_aircraft_lookahead(lookahead, active, look_b, b, n)
+        td = _three_d_mask(three_d, opt.method, b, n)
 
         # the intruders as broadcast (nfair_env.surveillance): with a picture, every pair is seen
         # from each ownship (its true state, the intruder's report): ordered pairs
@@ -639,17 +658,23 @@ class MVPPolicy:
             nvel = traffic.picture_vel.reshape(bn, 3)
         else:
             npos, nvel = pos, vel
+        # ordered pairs (each seen from its ownship): under a picture, or per-aircraft lookaheads
+        ordered = picture or look_own is not None
         # 1. detection on the flying aircraft, copies offset apart
-        if picture:
+        if ordered:
             gi, gj, tcpa, tlos = self._detect_seen(pos, vel, npos, nvel, active, sep_h, sep_v, look_b, sens_b,
                                                    copy_of, b, si)
         else:
             gi, gj, tcpa, tlos = self._detect(pos, vel, active, sep_h, sep_v, look_b, sens_b, copy_of, b, unit, si)
+        look_ac = look_b[copy_of] if look_own is None else look_own  # (B*N,) each ownship's lookahead
+        if look_own is not None and gi.shape[0]:  # detected at the copy's largest: keep the ownship's
+            k = np.flatnonzero(tlos < look_own[gi])
+            gi, gj, tcpa, tlos = gi[k], gj[k], tcpa[k], tlos[k]
         compat = opt.bluesky_compat
         if not compat and gi.shape[0]:  # level pairs on the vertical boundary are separated (#345)
             sv_p = np.maximum(sep_v[gi], sep_v[gj])
             off = on_vertical_boundary(npos[gj, 2] - pos[gi, 2], nvel[gj, 2] - vel[gi, 2], sv_p,
-                                       look_b[copy_of[gi]], opt.boundary_tol)
+                                       look_ac[gi], opt.boundary_tol)
             if off.any():
                 k = np.flatnonzero(~off)
                 gi, gj, tcpa, tlos = gi[k], gj[k], tcpa[k], tlos[k]
@@ -658,7 +683,7 @@ class MVPPolicy:
         hpz = np.maximum(sep_v[gi], sep_v[gj]) * opt.margin_v
         d = npos[gj] - pos[gi]
         vrel = nvel[gj] - vel[gi]
-        look_p = look_b[copy_of[gi]]
+        look_p = look_ac[gi]
         if gi.shape[0]:
             pdv, ptv = _mvp_pairs_by_lookahead(d, vrel, tcpa, tlos, rpz, hpz, look_p, HEAD_ON_DCPA_M * unit)
         else:
@@ -667,7 +692,7 @@ class MVPPolicy:
         if not compat and level.any():  # a level pair splits vertically (#661)
             pdv[level, 2] = split_level_pairs(pdv[level, 2], d[level, 2], gi[level], gj[level])
             level = np.zeros_like(level)
-        if picture:
+        if ordered:
             dv, tv = _ownship_dv(bn, gi, pdv, ptv)
         else:
             dv, tv = _per_aircraft_dv(bn, gi, gj, pdv, ptv, level)
@@ -688,13 +713,16 @@ class MVPPolicy:
         conf_copy[copy_of[gi]] = True
         upd = conf_copy[copy_of] & active
         if upd.any():
-            self._update_commands(mem, upd, pos, vel, dv, tv, look_b[copy_of], traffic.goal.reshape(bn, 3),
-                                  gi, gi if picture else gj, d, vrel, rpz, hpz, T, w)
+            self._update_commands(mem, upd, pos, vel, dv, tv, look_ac, traffic.goal.reshape(bn, 3),
+                                  gi, gi if ordered else gj, d, vrel, rpz, hpz, T, w, td)
         # 3. resume navigation
+        if ordered and not mem.ordered and mem.pairs.shape[0]:  # unordered pairs: both aircraft resolved them
+            mem.pairs = np.union1d(mem.pairs, (mem.pairs % bn) * bn + mem.pairs // bn)
+        mem.ordered = ordered
         if picture:
             reso = self._resume(mem, gi, gj, pos, vel, heading, active, sep_h, sens_b[copy_of], bn, npos, nvel)
         else:
-            reso = self._resume(mem, gi, gj, pos, vel, heading, active, sep_h, sens_b[copy_of], bn)
+            reso = self._resume(mem, gi, gj, pos, vel, heading, active, sep_h, sens_b[copy_of], bn, ordered=ordered)
         # 4. controls
         if reso.any():
             k = np.flatnonzero(reso)
@@ -793,23 +821,25 @@ class MVPPolicy:
                 outs.append((ids[a[ok]], ids[c[ok]], det.tcpa[ok], det.t_in[ok]))
         return _sensed(outs, pos, npos, sens_b, copy_of, empty)
 
-    def _update_commands(self, mem, upd, pos, vel, dv, tv, look, goal, gi, gj, d, vrel, rpz, hpz, T, ap_vs):
+    def _update_commands(self, mem, upd, pos, vel, dv, tv, look, goal, gi, gj, d, vrel, rpz, hpz, T, ap_vs, td):
         """BlueSky ``MVP.resolve``'s commands for the aircraft of copies with a conflict.
 
-        ``ap_vs``: (B*N,) the autopilot's (direct guidance's) vertical speed.
+        ``ap_vs``: (B*N,) the autopilot's (direct guidance's) vertical speed; ``look``: (B*N,)
+        each aircraft's lookahead; ``td``: (B*N,) bool, True where the aircraft flies the 3D
+        command.
         """
         k = np.flatnonzero(upd)
         new = vel[k] + dv[k]
         mem.trk[k] = np.arctan2(new[:, 1], new[:, 0])
         mem.gs[k] = np.hypot(new[:, 0], new[:, 1])
         z = pos[k, 2]
-        if self.options.method == "horizontal":
-            mem.vs[k] = vel[k, 2]
-            alt = goal[k, 2].copy()  # the autopilot's selected altitude
-        else:
+        tk = td[k]
+        alt = goal[k, 2].copy()  # horizontal: vertical speed kept, the autopilot's selected altitude
+        mem.vs[k] = np.where(tk, new[:, 2], vel[k, 2])
+        if tk.any():
             vs = new[:, 2]
-            mem.vs[k] = vs
-            alt = asas_altitude(z, vs, tv[k], dv[k, 2], goal[k, 2], ap_vs[k], look[k], self.options.bluesky_compat)
+            alt3 = asas_altitude(z, vs, tv[k], dv[k, 2], goal[k, 2], ap_vs[k], look[k], self.options.bluesky_compat)
+            alt = np.where(tk, alt3, alt)
         # swvsact: in the (margin) zone horizontally and predicted inside 1.2 H next step
         if gi.shape[0]:
             hor = np.hypot(d[:, 0], d[:, 1]) < rpz
@@ -822,13 +852,16 @@ class MVPPolicy:
             alt = np.where(hold[k], z, alt)
         mem.alt[k] = alt
 
-    def _resume(self, mem, gi, gj, pos, vel, heading, active, sep_h, sens, bn, npos=None, nvel=None) -> np.ndarray:
+    def _resume(self, mem, gi, gj, pos, vel, heading, active, sep_h, sens, bn, npos=None, nvel=None,
+                ordered: bool | None = None) -> np.ndarray:
         """BlueSky ``resumenav``: update the remembered pairs; (B*N,) bool under resolution.
 
         With a broadcast picture (``npos``, ``nvel`` (B*N, 3)) the pairs are ordered
         (ownship a, intruder c), judged from a's view (c's report, c's reported track), and
-        only the ownship is under resolution through them.
+        only the ownship is under resolution through them. ``ordered=True`` without a picture:
+        the same on the true states (per-aircraft lookaheads).
         """
+        ordered = npos is not None if ordered is None else ordered
         keys = gi * bn + gj
         pairs = np.union1d(mem.pairs, keys) if keys.shape[0] else mem.pairs
         reso = np.zeros(bn, dtype=bool)
@@ -851,7 +884,7 @@ class MVPPolicy:
         keep = active[a] & active[c] & sensed & (~past | hor_los | bouncing)
         mem.pairs = pairs[keep]
         reso[a[keep]] = True
-        if not seen:
+        if not ordered:
             reso[c[keep]] = True
         return reso
 
@@ -889,6 +922,38 @@ class MVPPolicy:
         actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], env.scenario.limits)
         actions[~np.asarray(ts.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)
+
+
+def _per_aircraft_lookahead(lookahead: np.ndarray, active: np.ndarray, look_b: np.ndarray, b: int,
+                            n: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """Validate (B, N) per-aircraft lookaheads; (per-copy detection lookahead (B,), per-aircraft
+    (B*N,) or None where every copy's flying aircraft share one value).
+
+    Copies without a flying aircraft keep ``look_b``; otherwise a copy detects at its flying
+    aircraft's largest lookahead.
+    """
+    la = np.asarray(lookahead, dtype=np.float64)
+    if la.shape != (b, n) or not np.all(np.isfinite(la)) or np.any(la <= 0):
+        raise ValueError(f"lookahead must be finite times > 0 of shape ({b}, {n}), got {getattr(la, 'shape', None)}")
+    act = active.reshape(b, n)
+    hi = np.max(np.where(act, la, -np.inf), axis=1)
+    lo = np.min(np.where(act, la, np.inf), axis=1)
+    any_ = act.any(axis=1)
+    out_b = np.where(any_, hi, look_b)
+    if np.all(~any_ | (hi == lo)):
+        return out_b, None
+    return out_b, la.reshape(b * n)
+
+
+def _three_d_mask(three_d: np.ndarray | None, method: str, b: int, n: int) -> np.ndarray:
+    """(B*N,) bool: True where an aircraft flies MVP's 3D command (``three_d``, or ``method`` for all)."""
+    if three_d is None:
+        return np.full(b * n, method == "3d")
+    m = np.asarray(three_d)
+    if m.shape != (b, n) or m.dtype != bool:
+        raise ValueError(f"three_d must be a bool array of shape ({b}, {n}), got "
+                         f"{getattr(m, 'dtype', None)} {getattr(m, 'shape', None)}")
+    return m.reshape(b * n)
 
 
 def _mvp_pairs_by_lookahead(d, vrel, tcpa, tlos, rpz, hpz, look_p, head_on):
