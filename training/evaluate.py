@@ -172,6 +172,16 @@ def _controls_kwargs(policy: Any, step_time: float, dt: float) -> dict[str, Any]
     return {"step_time": step_time} if "step_time" in params else {}
 
 
+def _takes_sim(policy: Any) -> bool:
+    """True if ``policy.controls`` takes ``sim=`` (the Simulator: a learned batched policy observes it)."""
+    import inspect
+
+    try:
+        return "sim" in inspect.signature(policy.controls).parameters
+    except (TypeError, ValueError):  # pragma: no cover - builtins
+        return False
+
+
 def run_batch(
     policy: Any,
     scenario: Any,
@@ -187,7 +197,8 @@ def run_batch(
     so a finished copy stays finished, and stepped together until every copy's episode is
     over. Actions: ``policy.controls(sim.traffic, sim.scenarios)`` (B, N, 3) physical
     [u, w, omega] through :func:`nfair_env.dynamics.controls_to_actions` (zeros where
-    inactive). Metrics: ``sim.last_episode_metrics[b]``, taken on the step copy b ended.
+    inactive); a policy whose ``controls`` takes ``sim`` gets ``sim=`` (the Simulator, for
+    its observations: a learned schedule). Metrics: ``sim.last_episode_metrics[b]``, taken on the step copy b ended.
 
     Args:
         policy: a batched policy (``batched = True``); use a fresh one per call (its
@@ -225,6 +236,8 @@ def run_batch(
     sim.reset(seed=seeds)
     sb = sim.scenarios
     kw = _controls_kwargs(policy, sb.dt * sim.config.substeps, sb.dt)
+    if _takes_sim(policy):  # a policy that observes (a learned schedule) gets the simulator
+        kw["sim"] = sim
     done = np.zeros(sim.num_envs, bool)
     steps = 0
     for _ in range(int(sb.max_steps.max()) + 1):  # every episode is truncated by max_steps

@@ -248,10 +248,15 @@ class LearnedPolicy:
         self.schedule = meta.get("schedule")
         self.decision_every = int(meta.get("decision_every") or 1)
         self._controller = None
+        self._batched = None
         if self.schedule is not None:
-            from .schedule import ScheduleController
+            from .schedule import BatchedScheduleController, ScheduleController
 
             self._controller = ScheduleController(model, self.schedule, self.decision_every)
+            self._batched = BatchedScheduleController(model, self.schedule, self.decision_every)
+            #: a schedule flies batched (``controls(traffic, scenarios, sim=)``): ``nfair evaluate``
+            #: runs all seeds as one simulator batch (flows included); ``act`` stays for one env
+            self.batched = True
         self._t = 0
         self._held: np.ndarray | None = None
         if self.residual:
@@ -277,6 +282,18 @@ class LearnedPolicy:
             self._controller.reset(env)
         self._t = 0
         self._held = None
+
+    @property
+    def stats(self) -> Any:
+        """A schedule's base-resolver counters on the batched path (None otherwise)."""
+        return None if self._batched is None else self._batched.stats
+
+    def controls(self, traffic: Any, scenarios: Any, step_time: float | None = None, sim: Any = None) -> np.ndarray:
+        """(B, N, 3) physical controls of a schedule model over a simulator batch
+        (:class:`~training.schedule.BatchedScheduleController`; ``sim`` required)."""
+        if self._batched is None:
+            raise ValueError("only a schedule model flies batched (controls); use act(env)")
+        return self._batched.controls(traffic, scenarios, step_time=step_time, sim=sim)
 
     def act(self, env: Any) -> dict[str, np.ndarray]:
         """Actions for the live agents. A new decision every ``decision_every`` calls (held in

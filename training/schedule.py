@@ -18,6 +18,12 @@ Schedules (:data:`SCHEDULES`, by name):
 * ``"mvp"``: BlueSky's MVP; the choice is each aircraft's share of the resolution velocity
   ``dv`` (:meth:`baselines.mvp.MVPPolicy.controls` ``dv_scale``): (0.5, 0.75, 1, 1.25). BlueSky
   gives both aircraft of a pair the whole horizontal dv, so each pair is resolved twice over.
+* ``"mvp-params"``: MVP's parameters together, Ribeiro et al. 2022's kind: each choice is one
+  (look-ahead, dv share, method) combination (:data:`MVP_PARAM_CHOICES`, 8 of them): the
+  look-ahead as a multiple of the scenario's (0.5, 1, 1.5: 150, 300, 450 s at the usual
+  300 s), the dv share (0.5, 1, 1.5) and horizontal or 3D MVP
+  (:meth:`~baselines.mvp.MVPPolicy.controls` ``lookahead``, ``dv_scale``, ``three_d``, all
+  (B, N)). Choice 0 is BlueSky's MVP (300 s, share 1, horizontal), the default.
 
 :class:`ScheduleHook` is the :class:`training.vec_env.SlotHook` that trains it (a Discrete(K)
 action per aircraft, held for ``decision_every`` simulator steps by
@@ -39,7 +45,13 @@ small arrival term), a penalty per LoS event (``los_event_penalty``, 50, on the 
 aircraft enters a loss of separation: rare events would otherwise weigh little against the
 detour saved), mixed with the mean over the copy's flying aircraft (``cooperation``: 0.5)
 so that "let the other one avoid" is not free, and a penalty per aircraft still flying at
-truncation.
+truncation (not on flows, whose horizon truncates the flights in the air through no fault of
+theirs).
+
+Flying a model: :class:`ScheduleController` in a PettingZoo env (one copy, the sequential
+path), :class:`BatchedScheduleController` over B copies of one Simulator (``batched = True``:
+``nfair evaluate`` runs it on the batched path, which is how flows are evaluated; its
+``controls`` takes the simulator, ``sim=``, for the observations).
 """
 
 from __future__ import annotations
@@ -60,6 +72,12 @@ SCHEDULE_REWARD_WEIGHTS: dict[str, float] = {
     "left_workspace": -100.0, "detour": -1.0,
 }
 N_CPA_FEATURES = 7
+#: The combined choices of the ``"mvp-params"`` schedule: (look-ahead / the scenario's, dv share,
+#: 1 for 3D MVP else 0). Index 0 is BlueSky's default MVP.
+MVP_PARAM_CHOICES: tuple[tuple[float, float, float], ...] = (
+    (1.0, 1.0, 0.0), (0.5, 1.0, 0.0), (1.5, 1.0, 0.0), (1.0, 0.5, 0.0),
+    (1.0, 1.5, 0.0), (1.0, 1.0, 1.0), (1.5, 1.0, 1.0), (1.5, 1.5, 1.0),
+)
 
 
 @dataclass(frozen=True)
@@ -68,13 +86,14 @@ class ScheduleSpec:
 
     Attributes:
         base: "nf" or "mvp". parameter: the parameter's name. choices: its values (d_s in
-        multiples of S_h; MVP's dv share). default_index: the choice before an aircraft's
-        first decision. description: one line.
+        multiples of S_h; MVP's dv share; or, for several parameters at once, one tuple per
+        choice: MVP's (look-ahead factor, dv share, 3D)). default_index: the choice before an
+        aircraft's first decision. description: one line.
     """
 
     base: str
     parameter: str
-    choices: tuple[float, ...]
+    choices: tuple[Any, ...]
     default_index: int
     description: str
 
@@ -87,6 +106,9 @@ SCHEDULES: dict[str, ScheduleSpec] = {
                             "separation: the choice must depend on the traffic)"),
     "mvp": ScheduleSpec("mvp", "dv share", (0.5, 0.75, 1.0, 1.25), 2,
                         "BlueSky MVP; each aircraft's share of the resolution velocity dv"),
+    "mvp-params": ScheduleSpec("mvp", "(lookahead / scenario's, dv share, 3D)", MVP_PARAM_CHOICES, 0,
+                               "BlueSky MVP; each aircraft's look-ahead, dv share and horizontal/3D method together "
+                               "(Ribeiro et al. 2022)"),
 }
 
 
@@ -179,16 +201,25 @@ class _ScheduleCore:
         """(B, N) choice indices -> (B, N, 3) env actions of the base resolver with them."""
         from nfair_env.dynamics import controls_to_actions
 
+        tr, sb = sim.traffic, sim.scenarios
+        c = self.resolver_controls(sim, choice)
+        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits).astype(np.float64)
+        a *= np.asarray(tr.active, bool)[..., None]
+        return a
+
+    def resolver_controls(self, sim: Any, choice: np.ndarray) -> np.ndarray:
+        """(B, N) choice indices -> (B, N, 3) physical controls of the base resolver with them."""
         self.choice = np.asarray(choice, dtype=np.int64).reshape(self.choice.shape)
         tr, sb = sim.traffic, sim.scenarios
         val = self.values[self.choice]
         if self.spec.base == "nf":
             c = self.policy.controls(tr, sb, record=False, sensing_radius=val * sb.sep_h)
+        elif self.values.ndim == 2:  # MVP's (look-ahead factor, dv share, 3D) per aircraft
+            look = val[..., 0] * np.asarray(sb.lookahead, np.float64)[:, None]
+            c = self.policy.controls(tr, sb, dv_scale=val[..., 1], lookahead=look, three_d=val[..., 2] > 0.5)
         else:
             c = self.policy.controls(tr, sb, dv_scale=val)
-        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits).astype(np.float64)
-        a *= np.asarray(tr.active, bool)[..., None]
-        return a
+        return c
 
 
 class ScheduleHook(SlotHook):
@@ -228,6 +259,7 @@ class ScheduleHook(SlotHook):
     def setup(self, sim: Any) -> None:
         self.core.bind(sim)
         self._in_los = np.zeros(self.core.choice.shape, bool)
+        self._flows = bool(getattr(sim, "timed", False))  # flows: no truncation penalty (module docstring)
 
     def on_reset(self, sim: Any, copies: np.ndarray) -> None:
         mask = np.zeros(self.core.choice.shape, bool)
@@ -267,7 +299,7 @@ class ScheduleHook(SlotHook):
             cnt = np.maximum(flying.sum(axis=1, keepdims=True), 1)
             mean = r.sum(axis=1, keepdims=True) / cnt
             r = (1.0 - self.cooperation) * r + self.cooperation * mean * flying
-        if self.truncation_penalty > 0:
+        if self.truncation_penalty > 0 and not getattr(self, "_flows", False):
             trunc = out.truncated & ~out.terminated
             if trunc.any():
                 r = r - self.truncation_penalty * trunc
@@ -310,5 +342,69 @@ class ScheduleController:
         return self.core.controls(sim, self.core.choice)[0]
 
 
-__all__ = ["SCHEDULES", "SCHEDULE_REWARD_WEIGHTS", "ScheduleController", "ScheduleHook", "ScheduleSpec",
+class BatchedScheduleController:
+    """Flies a trained schedule model over the B copies of one Simulator (``batched = True``).
+
+    ``controls(traffic, scenarios, sim=sim)``: every ``decision_every`` calls a new choice for
+    each flying aircraft (deterministic, one ``predict`` over all of them), the base resolver
+    every call; a slot whose flight is new (``traffic.age == 0``: a flow's new flight, or a
+    reset) starts from the default choice, as in training (:meth:`ScheduleHook.on_respawn`).
+
+    Args:
+        model: the SB3 model (Discrete(K) actions). schedule: its :data:`SCHEDULES` name.
+        decision_every: K (calls per decision).
+        name: the policy's name.
+    """
+
+    batched = True
+
+    def __init__(self, model: Any, schedule: str, decision_every: int, name: str | None = None) -> None:
+        self.model = model
+        self.core = _ScheduleCore(schedule)
+        self.decision_every = int(decision_every)
+        self.name = name or f"schedule-{schedule}"
+        self._t = 0
+        self._shape: tuple[int, int] | None = None
+        #: (K,) decisions per choice (flying aircraft), over every call since construction
+        self.choice_counts = np.zeros(self.core.k, np.int64)
+
+    @property
+    def stats(self) -> Any:
+        """The base resolver's counters (MVP: conflict pairs and resolution steps)."""
+        return getattr(self.core.policy, "stats", None)
+
+    def controls(self, traffic: Any, scenarios: Any, step_time: float | None = None, sim: Any = None) -> np.ndarray:
+        """(B, N, 3) physical controls [u, w, omega] (zeros where inactive).
+
+        Args:
+            traffic, scenarios: the simulator's (``sim.traffic``, ``sim.scenarios``).
+            step_time: unused (the base resolver holds for the scenario's hold time, as in training).
+            sim: the :class:`~nfair_env.sim.Simulator` (its observations); required.
+        """
+        if sim is None:
+            raise ValueError("BatchedScheduleController.controls needs sim= (the Simulator: its observations)")
+        shape = tuple(np.asarray(traffic.active).shape)
+        if self._shape != shape or np.all(np.asarray(traffic.steps) == 0):  # a new batch
+            reset = getattr(self.core.policy, "reset_memory", None)
+            if reset is not None:
+                reset()
+            self.core.bind(sim)
+            self._shape = shape
+            self._t = 0
+        active = np.asarray(traffic.active, bool)
+        fresh = active & (np.asarray(traffic.age) == 0)
+        if fresh.any():
+            self.core.reset_slots(fresh)
+        if self._t % self.decision_every == 0 and active.any():
+            obs = self.core.features(sim, sim.observe())
+            pred, _ = self.model.predict(obs[active], deterministic=True)
+            choice = self.core.choice.copy()
+            choice[active] = np.asarray(pred, np.int64).reshape(-1)
+            np.add.at(self.choice_counts, choice[active], 1)
+            self.core.choice = choice
+        self._t += 1
+        return self.core.resolver_controls(sim, self.core.choice) * active[..., None]
+
+
+__all__ = ["BatchedScheduleController", "MVP_PARAM_CHOICES", "SCHEDULES", "SCHEDULE_REWARD_WEIGHTS", "ScheduleController", "ScheduleHook", "ScheduleSpec",
            "cpa_features", "get_schedule"]

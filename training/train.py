@@ -782,9 +782,10 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
                         help="residual: use the pure NF action when a neighbour is within this normalised separation")
     parser.add_argument("--safety-case2", action="store_true",
                         help="residual: use the pure NF action where the NF is in case 2 of its speed law")
-    parser.add_argument("--schedule", choices=["nf", "nf-near", "mvp"], default=None,
+    parser.add_argument("--schedule", choices=["nf", "nf-near", "mvp", "mvp-params"], default=None,
                         help="learn a schedule of a resolver's parameter per aircraft: 'nf' (its sensing radius, "
-                             "10-40 NM), 'nf-near' (7-20 NM) or 'mvp' (its share of the resolution dv); PPO, discrete "
+                             "10-40 NM), 'nf-near' (7-20 NM), 'mvp' (its share of the resolution dv) or 'mvp-params' "
+                             "(MVP's look-ahead, dv share and horizontal/3D method together); PPO, discrete "
                              "choices (training/schedule.py)")
     parser.add_argument("--decision-every", type=int_at_least(1, 10_000), default=1,
                         help="simulator steps per decision, the action held while the reference/base resolver flies "
