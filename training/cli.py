@@ -108,7 +108,7 @@ def cmd_select(args: argparse.Namespace) -> int:
 
     out = select_best(args.run, args.suite, from_log=args.from_log, trust_code=args.trust_model_code)
     print("| model | path eff | LoS | collisions | arrival |\n|---|---|---|---|---|")
-    for r in [{"model": "nf (reference)", **out["nf"]}, *out["candidates"]]:
+    for r in [{"model": f"{out.get('reference', 'nf')} (reference)", **out["nf"]}, *out["candidates"]]:
         print(f"| {r['model']} | {r['mean_path_efficiency']:.4f} | {r['los_count']:.2f} | {r['collisions']:.2f} | "
               f"{r['arrival_rate']:.2f} |")
     print(f"\nbest: {out['best']['model']} -> {Path(args.run) / 'best_model.zip'}")

@@ -4,8 +4,9 @@
 ``RUN_DIR/model.zip`` with the env's scoring on the suite's validation seeds (disjoint from
 the test suites), writes ``RUN_DIR/selection.json`` and copies the best one to
 ``RUN_DIR/best_model.zip`` (+ sidecar). Best = highest mean path efficiency among the
-candidates with no collisions and no more LoS events than NF on the same seeds (if none
-qualifies: the fewest LoS, then the highest efficiency). Incomplete checkpoints (a zip
+candidates with no collisions and no more LoS events than the suite's reference on the same
+seeds (NF; MVP on flow suites, ``training.suites.SUITE_REFERENCE``) (if none qualifies: the
+fewest LoS, then the highest efficiency). Incomplete checkpoints (a zip
 without metadata, left by a kill during a save of an older version) are skipped.
 
 ``--from-log`` scores the checkpoints from the run's own periodic evaluations
@@ -67,7 +68,10 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
             warnings.warn(f"{final}: incomplete or unreadable model, skipped", stacklevel=2)
     if not cands:
         raise InputError("run", f"{run}: no complete checkpoints or model.zip to select from")
-    nf = _score(evaluate_suite("nf", suite, progress=progress))
+    from .suites import SUITE_REFERENCE
+
+    ref_name = SUITE_REFERENCE.get(suite, "nf")
+    nf = _score(evaluate_suite(ref_name, suite, progress=progress))
     rows = []
     logged = _log_scores(run, suite) if from_log else {}
     for c in cands:  # a handful of checkpoints
@@ -103,6 +107,7 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
             shutil.copyfile(sidecar_path(src), tmp)
     else:
         write_json_atomic(sidecar_path(run / "best_model.zip"), meta, indent=2)
-    out = {"suite": suite, "nf": nf, "candidates": rows, "best": best, "qualified": bool(ok), "from_log": from_log}
+    out = {"suite": suite, "nf": nf, "reference": ref_name, "candidates": rows, "best": best, "qualified": bool(ok),
+           "from_log": from_log}
     write_json_atomic(run / "selection.json", out)
     return out
