@@ -44,10 +44,11 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
     # N aircraft on a 40 NM circle, each to its antipode (deterministic geometry: one seed)
     "circle-atc10": (SuiteEntry("circle_atc", (10000,), {"n_aircraft": 10}),),
     "circle-atc20": (SuiteEntry("circle_atc", (10000,), {"n_aircraft": 20}),),
-    # flows (continuous traffic): validation at the sweep's top density on a 60 NM disc, 1 h
-    # (15 min warm-up), for selecting flow-trained models (test: nfair benchmark density's seeds)
+    # flows (continuous traffic): validation at the sweep's top density (its default flight
+    # levels) on a 60 NM disc, 30 min (5 min warm-up), for selecting flow-trained models
+    # (test: nfair benchmark density's seeds, 30,000 onwards)
     "flow40-val": (SuiteEntry("flow", tuple(range(20000, 20004)),
-                              {"density": 40.0, "radius": 60 * 1852.0, "duration": 3600.0, "warmup": 900.0}),),
+                              {"density": 40.0, "radius": 60 * 1852.0, "duration": 1800.0, "warmup": 300.0}),),
 }
 
 #: The reference a suite's selection compares LoS against: MVP on flows, the NF elsewhere.
