@@ -2,12 +2,14 @@
 
 Usage::
 
-    python benchmarks/pair_flow_results.py MODEL/results.json MVP/results.json [--label NAME]
+    python benchmarks/pair_flow_results.py MODEL/results.json MVP/results.json [--direct DIRECT/results.json]
 
 For each metric (LoS per flight hour, extra distance %, DEP, conflicts per flight hour,
 collisions) it prints, over the seeds both runs share: the two means, the mean of the
 per-seed differences (first - second; lower is better) with its 95% Student-t interval, and
-the wins / ties / losses of the first (a tie: |difference| <= 1e-12). Used where
+the wins / ties / losses of the first (a tie: |difference| <= 1e-12). ``--direct``: the same
+seeds flown without resolution (``nfair evaluate --policy direct``); each run's DEP is then
+``conflicts / conflicts without resolution - 1`` per seed (runs made with ``--no-dep``). Used where
 ``nfair benchmark density`` is not available (it pairs against MVP itself).
 """
 
@@ -45,19 +47,24 @@ def paired(a: dict[int, float | None], b: dict[int, float | None]) -> dict[str, 
             "loss": int((d > TIE).sum())}
 
 
-def _per_seed(path: Path, key: str) -> dict[int, float | None]:
+def _per_seed(path: Path, key: str, direct: Path | None = None) -> dict[int, float | None]:
     res = json.loads(Path(path).read_text())
-    return {int(e["seed"]): e["metrics"].get(key) for e in res["episodes"]}
+    out = {int(e["seed"]): e["metrics"].get(key) for e in res["episodes"]}
+    if key == "dep" and direct is not None:
+        c0 = _per_seed(direct, "conflicts")
+        c = _per_seed(path, "conflicts")
+        out = {s: (c[s] / c0[s] - 1.0) if c.get(s) is not None and c0.get(s) else None for s in c}
+    return out
 
 
-def table(first: Path, second: Path, label: str = "") -> str:
+def table(first: Path, second: Path, label: str = "", direct: Path | None = None) -> str:
     """A markdown table of the paired differences (first - second)."""
     na, nb = json.loads(first.read_text())["policy"], json.loads(second.read_text())["policy"]
-    rows = [f"Paired per seed: {Path(na).name if '/' in str(na) else na} - {nb} {label}".rstrip(),
+    rows = [f"Paired per seed: {na} - {nb} {label}".rstrip(),
             "", "| metric | seeds | first | second | diff (first - second) ± 95% CI | wins/ties/losses |",
             "|---|---|---|---|---|---|"]
     for k in METRICS:
-        r = paired(_per_seed(first, k), _per_seed(second, k))
+        r = paired(_per_seed(first, k, direct), _per_seed(second, k, direct))
         if not r["n"]:
             rows.append(f"| {k} | 0 | n/a | n/a | n/a | n/a |")
             continue
@@ -71,8 +78,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("first", type=Path)
     p.add_argument("second", type=Path)
     p.add_argument("--label", default="")
+    p.add_argument("--direct", type=Path, default=None, help="results.json of the same seeds without resolution (DEP)")
     a = p.parse_args(argv)
-    print(table(a.first, a.second, a.label))
+    print(table(a.first, a.second, a.label, a.direct))
     return 0
 
 

@@ -34,3 +34,13 @@ def test_table_from_results_files(tmp_path, capsys):
     assert m.main([str(tmp_path / "a.json"), str(tmp_path / "b.json")]) == 0
     out = capsys.readouterr().out
     assert "| los_per_flight_hour | 2 | 0.05 | 0.15 | -0.1 ± " in out and "| 1/1/0 |" in out
+
+
+def test_dep_from_a_direct_run(tmp_path, capsys):
+    m = _mod()
+    for name, conf in (("a", [4, 6]), ("b", [6, 6]), ("direct", [4, 3])):
+        eps = [{"seed": s, "metrics": {"conflicts": v}} for s, v in zip((7, 8), conf)]
+        (tmp_path / f"{name}.json").write_text(json.dumps({"policy": name, "episodes": eps}))
+    assert m._per_seed(tmp_path / "a.json", "dep", tmp_path / "direct.json") == {7: 0.0, 8: 1.0}
+    assert m.main([str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--direct", str(tmp_path / "direct.json")]) == 0
+    assert "| dep | 2 | 0.5 | 1.25 | -0.75 ± " in capsys.readouterr().out
