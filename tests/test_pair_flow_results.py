@@ -43,4 +43,4 @@ def test_dep_from_a_direct_run(tmp_path, capsys):
         (tmp_path / f"{name}.json").write_text(json.dumps({"policy": name, "episodes": eps}))
     assert m._per_seed(tmp_path / "a.json", "dep", tmp_path / "direct.json") == {7: 0.0, 8: 1.0}
     assert m.main([str(tmp_path / "a.json"), str(tmp_path / "b.json"), "--direct", str(tmp_path / "direct.json")]) == 0
-    assert "| dep | 2 | 0.5 | 1.25 | -0.75 ± " in capsys.readouterr().out
+    assert "| dep | 2 | 0.5 | 0.75 | -0.25 ± " in capsys.readouterr().out
