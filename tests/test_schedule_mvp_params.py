@@ -12,8 +12,7 @@ from baselines.mvp import MVPOptions, MVPPolicy  # noqa: E402
 from nfair_env.dynamics import controls_to_actions  # noqa: E402
 from training.evaluate import evaluate_seeds, run_batch  # noqa: E402
 from training.models import LearnedPolicy  # noqa: E402
-from training.schedule import (MVP_PARAM_CHOICES, N_CPA_FEATURES, SCHEDULES, BatchedScheduleController,  # noqa: E402
-                               ScheduleHook)
+from training.schedule import MVP_PARAM_CHOICES, N_CPA_FEATURES, SCHEDULES, BatchedScheduleController, ScheduleHook  # noqa: E402
 from training.vec_env import NfairVecEnv, SlotHook  # noqa: E402
 
 KW = {"n_aircraft": 10, "density": 60.0, "substeps": 1}
@@ -26,7 +25,8 @@ class _ResolverHook(SlotHook):
 
     def transform(self, sim, actions):
         c = self.controls(sim)
-        return controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sim.scenarios.limits) * sim.traffic.active[..., None]
+        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sim.scenarios.limits)
+        return a * sim.traffic.active[..., None]
 
 
 def _reference(choice: int):

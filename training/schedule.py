@@ -406,5 +406,6 @@ class BatchedScheduleController:
         return self.core.resolver_controls(sim, self.core.choice) * active[..., None]
 
 
-__all__ = ["BatchedScheduleController", "MVP_PARAM_CHOICES", "SCHEDULES", "SCHEDULE_REWARD_WEIGHTS", "ScheduleController", "ScheduleHook", "ScheduleSpec",
+__all__ = ["MVP_PARAM_CHOICES", "SCHEDULES", "SCHEDULE_REWARD_WEIGHTS", "BatchedScheduleController",
+           "ScheduleController", "ScheduleHook", "ScheduleSpec",
            "cpa_features", "get_schedule"]
