@@ -5,6 +5,7 @@ The only PettingZoo-aware module; it holds no physics, proximity, reward or metr
 
 from __future__ import annotations
 
+from collections.abc import Iterator, Mapping
 from typing import Any
 
 import gymnasium
@@ -22,11 +23,61 @@ from .state import TrafficState
 from .validation import InputError, require_action_values
 
 
+def max_flights(template: Scenario) -> int:
+    """The most flights an episode of a timed scenario holds: ``FlowSpec.max_flights`` (a function
+    of the family's options), else the scenario's own flight count (a fixed timed scenario)."""
+    flow = template.flow
+    if flow is not None and flow.max_flights is not None:
+        return int(flow.max_flights)
+    return int(template.n_aircraft)
+
+
+class _Spaces(Mapping):
+    """{agent: space}, one instance per agent built on first use (flows have many possible agents)."""
+
+    def __init__(self, agents: list[str], make: Any) -> None:
+        self._agents = agents
+        self._known = set(agents)
+        self._make = make
+        self._built: dict[str, spaces.Space] = {}
+
+    def __getitem__(self, agent: str) -> spaces.Space:
+        sp = self._built.get(agent)
+        if sp is None:
+            if agent not in self._known:
+                raise KeyError(agent)
+            sp = self._built[agent] = self._make()
+        return sp
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._agents)
+
+    def __len__(self) -> int:
+        return len(self._agents)
+
+
 class NfairParallelEnv(ParallelEnv):
     """Aircraft in 3D under model (1) of the seed paper, as a PettingZoo ``ParallelEnv``.
 
     **Agents**: ``aircraft_0 ... aircraft_{N-1}``, one per scenario aircraft; an aircraft
     leaves ``env.agents`` when it terminates or is truncated.
+
+    **Flows** (timed scenarios, e.g. ``scenario="flow"``): agents are *flights*, named
+    ``flight_{f}`` by the flight's index f in the episode's demand (unique within an
+    episode). A flight joins ``env.agents`` on the step it enters (it is in that step's
+    returned dicts, reward 0, flags False, its first observation) and leaves on the step it
+    ends. ``possible_agents`` is fixed at construction: ``flight_0 ... flight_{M-1}`` with M
+    the most flights any episode of the scenario holds (``FlowSpec.max_flights``, a
+    function of the options alone; a fixed timed scenario: its flight count), so every
+    episode's flights are possible agents and ``observation_space(agent)`` /
+    ``action_space(agent)`` hold for each (built on first use). Flights that never enter
+    in an episode never appear. ``env.agents`` can be empty for a while between flights:
+    the episode is over when :attr:`episode_over` is True (the horizon, or every flight has
+    entered and ended); ``step({})`` advances an empty sky. ``infos[agent]`` always holds
+    ``flight`` (its index) and ``slot`` (the simulator slot it flies in); a flight's slot
+    may be reused by a later flight. :meth:`agent_index` maps a flight to its slot;
+    :meth:`state` and :meth:`observe_slots` stay per slot (N = the scenario's ``slots``).
+    ``keep_finished_agents`` does not apply to flows.
 
     **Dynamics**: model (1) (``x' = u cos phi, y' = u sin phi, z' = w, phi' = omega``),
     integrated exactly over each substep ``scenario.dt`` with the controls held; one env step
@@ -96,15 +147,26 @@ class NfairParallelEnv(ParallelEnv):
         if render_mode is not None:
             self.sim.enable_history()
         n = self.sim.n_aircraft
-        self.possible_agents = [f"aircraft_{i}" for i in range(n)]
+        #: timed traffic (flows): agents are flights entering and leaving (class docstring)
+        self.timed = self.sim.timed
+        if self.timed:
+            if self.config.keep_finished_agents:
+                raise ValueError("keep_finished_agents does not apply to flows (timed scenarios): flights enter and "
+                                 "leave; use nfair_env.vector_env or NfairTorchRLEnv for a fixed slot axis")
+            self.possible_agents = [f"flight_{f}" for f in range(max_flights(self.sim.template))]
+        else:
+            self.possible_agents = [f"aircraft_{i}" for i in range(n)]
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         clip = float(self.config.obs_clip)
         # One space instance per agent, so seeding one agent's space does not seed another's.
-        self.observation_spaces = {
-            a: spaces.Box(-clip, clip, (self.sim.obs_dim,), np.float32) for a in self.possible_agents
-        }
-        self.action_spaces = {a: spaces.Box(-1.0, 1.0, (3,), np.float32) for a in self.possible_agents}
+        self.observation_spaces = _Spaces(self.possible_agents, lambda: spaces.Box(-clip, clip, (self.sim.obs_dim,),
+                                                                                  np.float32))
+        self.action_spaces = _Spaces(self.possible_agents, lambda: spaces.Box(-1.0, 1.0, (3,), np.float32))
         self.state_space = state_space(n)
+        self._over = True
+        #: the :class:`~nfair_env.sim.batch.StepOutput` of the last :meth:`step_slots` (adapters read
+        #: ``end_obs`` / ``flight`` from it)
+        self.last_step = None
         self.agents: list[str] = []
         self._ended_term = np.zeros(n, bool)
         self._ended_trunc = np.zeros(n, bool)
@@ -120,11 +182,37 @@ class NfairParallelEnv(ParallelEnv):
         return self.action_spaces[agent]
 
     def agent_index(self, agent: str) -> int:
-        """Slot index of ``agent`` (raises ValueError for an unknown name)."""
+        """Slot index of ``agent`` (raises ValueError for an unknown name).
+
+        Flows: the slot the flight flies in (or last flew in); ValueError for a flight that
+        has not entered.
+        """
         try:
-            return self._index[agent]
+            i = self._index[agent]
         except KeyError:
-            raise ValueError(f"unknown agent {agent!r}; agents are aircraft_0 ... aircraft_{len(self._index) - 1}") from None
+            raise ValueError(f"unknown agent {agent!r}; agents are {self.possible_agents[0]} ... "
+                             f"{self.possible_agents[-1]}") from None
+        if not self.timed:
+            return i
+        self._require_reset()
+        log = self.sim.flight_log.copies[0]
+        slot = int(log.flight_slot[i]) if i < log.n_flights else -1
+        if slot < 0:
+            raise ValueError(f"flight {agent!r} has not entered this episode")
+        return slot
+
+    @property
+    def episode_over(self) -> bool:
+        """True once the episode has ended (before the first reset too): every aircraft has
+        ended, or, for flows, the horizon is reached or every flight has entered and ended.
+        ``env.agents`` is then empty; with flows it may also be empty while more flights are due."""
+        return self._over
+
+    @property
+    def slot_batch(self):
+        """The live (B = 1) :class:`~nfair_env.sim.state.ScenarioBatch`: per-slot limits and zones
+        of the aircraft flying now (for flows they change as flights enter). Read it, do not write it."""
+        return self.sim.scenarios
 
     # ------------------------------------------------------------------ state
     @property
@@ -147,7 +235,8 @@ class NfairParallelEnv(ParallelEnv):
             pos=t.pos[0], heading=t.heading[0], u=t.u[0], w=t.w[0], omega=t.omega[0], active=t.active[0],
             goal=t.goal[0], goal_heading=t.goal_heading[0], time=float(t.time[0]),
         ).with_picture(None if t.picture_pos is None else t.picture_pos[0],
-                       None if t.picture_vel is None else t.picture_vel[0]).read_only()
+                       None if t.picture_vel is None else t.picture_vel[0]).with_age(
+            t.age[0] if self.timed else None).read_only()
 
     @property
     def n_slots(self) -> int:
@@ -173,6 +262,9 @@ class NfairParallelEnv(ParallelEnv):
     # ------------------------------------------------------------------ reset
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs = self.sim.reset(seed=None if seed is None else [seed])[0]
+        self._over = False
+        if self.timed:
+            return self._reset_flights(obs)
         self.agents = list(self.possible_agents)
         # keep_finished_agents: how each slot ended (sticky flags) and its last observation.
         self._ended_term[:] = False
@@ -184,8 +276,8 @@ class NfairParallelEnv(ParallelEnv):
     # ------------------------------------------------------------------ step
     def step(self, actions: dict[str, Any]):
         self._require_reset()
-        if not self.agents:
-            raise RuntimeError("the episode is over (env.agents is empty): call reset()")
+        if self._over:
+            raise RuntimeError("the episode is over (env.episode_over): call reset()")
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
         listed = self.agents
@@ -200,7 +292,7 @@ class NfairParallelEnv(ParallelEnv):
                 raise ValueError(self._key_error(actions, live, finished_ok=True))
         arr = self._actions
         arr.fill(0.0)
-        idx = [self._index[a] for a in live]
+        idx = self._slots_of(live)
         vals = [actions[a] for a in live]
         if all(type(v) is np.ndarray and v.dtype.kind in "fiu" and v.shape == (3,) for v in vals):
             stacked = np.asarray(vals, dtype=np.float64)  # the common case: float arrays of shape (3,)
@@ -216,9 +308,12 @@ class NfairParallelEnv(ParallelEnv):
             raise InputError(f"action of {bad}", f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
         if len(idx) == self.n_slots:
             arr[0] = stacked
-        else:
+        elif idx:
             arr[0, idx] = stacked
         out = self.sim._step(arr)
+        self._over = bool(out.episode_over[0])
+        if self.timed:
+            return self._flight_dicts(live, idx, out)
         if keep:
             return self._fixed_count_dicts(listed, out)
         obs, rew = out.obs[0], out.rewards[0].tolist()
@@ -237,6 +332,69 @@ class NfairParallelEnv(ParallelEnv):
             terminations = dict.fromkeys(live, False)
             truncations = dict.fromkeys(live, False)
             infos = {a: {} for a in live}
+        if self.render_mode == "human":
+            self.render()
+        return observations, rewards, terminations, truncations, infos
+
+    # ------------------------------------------------------------------ flows (timed traffic)
+    def _slots_of(self, agents: list[str]) -> list[int]:
+        """Slot of each listed (flying) agent."""
+        if not self.timed:
+            return [self._index[a] for a in agents]
+        fs = self.sim.flight_log.copies[0].flight_slot
+        return [int(fs[self._index[a]]) for a in agents]
+
+    def _flying_flights(self) -> list[str]:
+        """Names of the flights flying now, in flight order."""
+        sf = self.sim.flight_log.slot_flights(0)
+        fl = np.sort(sf[np.flatnonzero(self.sim.traffic.active[0])])
+        return [self.possible_agents[f] for f in fl.tolist()]
+
+    def _reset_flights(self, obs: np.ndarray):
+        n_f = self.scenario.n_aircraft
+        if n_f > len(self.possible_agents):
+            raise ValueError(f"this episode's demand holds {n_f} flights, more than the {len(self.possible_agents)} "
+                             "possible agents of this env (FlowSpec.max_flights)")
+        sf = self.sim.flight_log.slot_flights(0)
+        self.agents = self._flying_flights()
+        fs = self.sim.flight_log.copies[0].flight_slot
+        observations, infos = {}, {}
+        for a in self.agents:  # the flights airborne at t = 0
+            f = self._index[a]
+            slot = int(fs[f])
+            observations[a] = obs[slot]
+            infos[a] = {"flight": f, "slot": slot}
+        assert all(sf[i["slot"]] == i["flight"] for i in infos.values())
+        return observations, infos
+
+    def _flight_dicts(self, live: list[str], idx: list[int], out):
+        """Per-flight dicts of one step of flows: the flights flying before it (those that ended
+        with their last observation and end infos) and the flights that entered on it."""
+        obs, last = out.obs[0], out.last_obs()[0]
+        rew, term, trunc, outcome = out.rewards[0].tolist(), out.terminated[0], out.truncated[0], out.outcome[0]
+        slot_infos = self._slot_infos(out) if np.count_nonzero(outcome) else {}
+        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
+        for a, i in zip(live, idx):  # the flights that flew this step
+            ended = bool(outcome[i])
+            observations[a] = last[i] if ended else obs[i]
+            rewards[a] = rew[i]
+            terminations[a] = bool(term[i])
+            truncations[a] = bool(trunc[i])
+            infos[a] = {"flight": self._index[a], "slot": i, **slot_infos.get(i, {})}
+        tr = self.sim.traffic
+        new = np.flatnonzero(tr.active[0] & (tr.age[0] == 0))
+        sf = self.sim.flight_log.slot_flights(0)
+        order = np.argsort(sf[new], kind="stable")
+        entered = []
+        for i in new[order].tolist():  # the flights that entered this step
+            a = self.possible_agents[int(sf[i])]
+            entered.append(a)
+            observations[a] = obs[i]
+            rewards[a] = 0.0
+            terminations[a] = False
+            truncations[a] = False
+            infos[a] = {"flight": int(sf[i]), "slot": i, "entered": True}
+        self.agents = [a for a, i in zip(live, idx) if not outcome[i]] + entered
         if self.render_mode == "human":
             self.render()
         return observations, rewards, terminations, truncations, infos
@@ -311,17 +469,21 @@ class NfairParallelEnv(ParallelEnv):
             raise ValueError(f"actions must have shape ({self.n_slots}, 3), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("actions must be finite (no NaN or inf)")
-        if not self.sim.traffic.active[0].any():
+        if self._over:
             raise RuntimeError("the episode is over: call reset()")
         out = self.sim._step(a[None])
+        self._over = bool(out.episode_over[0])
         infos = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
         self._update_agents(out.terminated[0], out.truncated[0])
+        self.last_step = out
         return out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0], infos
 
     def _update_agents(self, term: np.ndarray | None = None, trunc: np.ndarray | None = None) -> None:
         """``self.agents`` from the flying slots (all slots while any flies, with keep_finished_agents)."""
         active = self.sim.traffic.active[0]
-        if self.config.keep_finished_agents:
+        if self.timed:
+            self.agents = self._flying_flights()
+        elif self.config.keep_finished_agents:
             if term is not None:
                 self._ended_term |= term
                 self._ended_trunc |= trunc
@@ -346,6 +508,8 @@ class NfairParallelEnv(ParallelEnv):
         mask = np.zeros((1, self.n_slots), bool)
         mask[0, slots] = True
         placed = self.sim.respawn(mask, max_tries)[0]
+        if placed.any():
+            self._over = False
         self._ended_term[placed] = False
         self._ended_trunc[placed] = False
         self._update_agents()

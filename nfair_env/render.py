@@ -113,6 +113,16 @@ def display_units(units: str) -> DisplayUnits:
     raise ValueError(f"units must be 'normalised' or 'si', got {units!r}")
 
 
+def _slot_zones(env: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(N,) horizontal and vertical zones per slot: the scenario's, or for timed traffic (flows,
+    whose scenario lists flights) the live slot rows of ``env.slot_batch``."""
+    sc = env.scenario
+    sb = getattr(env, "slot_batch", None)
+    if sc.is_timed and sb is not None:
+        return sb.sep_h[0], sb.sep_v[0]
+    return np.asarray(sc.sep_h), np.asarray(sc.sep_v)
+
+
 def _slot_colours(n: int) -> np.ndarray:
     """(n, 4) RGBA, one colour per slot (tab10, then evenly spaced hues beyond 10)."""
     from matplotlib import colormaps
@@ -252,9 +262,9 @@ class _FrameCache:
     def __init__(self, env: Any) -> None:
         sc = env.scenario
         h, w = env.config.render_size
-        self.key = (h, w, sc.n_aircraft, sc.workspace, sc.units)
+        self.key = (h, w, sc.n_slots, sc.workspace, sc.units)
         self.du = du = display_units(sc.units)
-        n = sc.n_aircraft
+        n = sc.n_slots
         dpi = 100.0
         self.size = (h, w)
         fs = max(5.0, 8.0 * min(h / 480.0, w / 640.0))
@@ -318,18 +328,19 @@ class _FrameCache:
     def update(self, env: Any) -> None:
         sc, du = env.scenario, self.du
         st = env.traffic
-        n = sc.n_aircraft
+        n = sc.n_slots
+        zones = _slot_zones(env)
         act = np.asarray(st.active, bool)
         lpos = np.asarray(st.pos, dtype=float)
         xy = lpos[:, :2] / du.length
         xz = np.stack([lpos[:, 0] / du.length, lpos[:, 2] / du.alt], axis=-1)
-        los, n_pairs = los_flags(lpos, sc.sep_h, sc.sep_v, act)
+        los, n_pairs = los_flags(lpos, zones[0], zones[1], act)
         col = self.colours.copy()
         col[~act] = _GREY
 
         # protected zones (active aircraft only), red when in LoS
         a_idx = np.flatnonzero(act)
-        rh = np.asarray(sc.sep_h)[a_idx][:, None, None] / du.length
+        rh = np.asarray(zones[0])[a_idx][:, None, None] / du.length
         self.zones.set_verts(xy[a_idx][:, None, :] + rh * _CIRCLE[None, :, :])
         face = col[a_idx].copy()
         face[:, 3] = 0.10
@@ -339,7 +350,7 @@ class _FrameCache:
         edge[los[a_idx]] = _RED
         self.zones.set_facecolor(face)
         self.zones.set_edgecolor(edge)
-        half = np.stack([np.asarray(sc.sep_h)[a_idx] / du.length, np.asarray(sc.sep_v)[a_idx] / du.alt], axis=-1)
+        half = np.stack([np.asarray(zones[0])[a_idx] / du.length, np.asarray(zones[1])[a_idx] / du.alt], axis=-1)
         box = np.array([[-1.0, -1.0], [1.0, -1.0], [1.0, 1.0], [-1.0, 1.0]])
         self.side_zones.set_verts(xz[a_idx][:, None, :] + half[:, None, :] * box[None, :, :])
         self.side_zones.set_facecolor(face)
@@ -434,7 +445,7 @@ def render_frame(env: Any) -> np.ndarray:
     """
     cache = _CACHE.get(env)
     sc = env.scenario
-    key = (*env.config.render_size, sc.n_aircraft, sc.workspace, sc.units)
+    key = (*env.config.render_size, sc.n_slots, sc.workspace, sc.units)
     if cache is None or cache.key != key:
         cache = _FrameCache(env)
         _CACHE[env] = cache

@@ -37,6 +37,9 @@ class TrafficState:
     # the broadcast picture: plain attributes, not dataclass fields (see sim.state.Traffic)
     picture_pos = None
     picture_vel = None
+    #: (N,) int env steps since each slot's aircraft entered (timed traffic: 0 on the step a
+    #: new flight took the slot), or None (every aircraft flies from the reset)
+    age = None
 
     def with_picture(self, picture_pos: np.ndarray | None, picture_vel: np.ndarray | None) -> "TrafficState":
         """Set the picture (N, 3) on this record; returns it."""
@@ -58,13 +61,19 @@ class TrafficState:
             omega=self.omega.copy(), active=self.active.copy(), goal=self.goal.copy(),
             goal_heading=self.goal_heading.copy(), time=self.time,
         ).with_picture(None if self.picture_pos is None else self.picture_pos.copy(),
-                       None if self.picture_vel is None else self.picture_vel.copy())
+                       None if self.picture_vel is None else self.picture_vel.copy()).with_age(
+            None if self.age is None else self.age.copy())
+
+    def with_age(self, age: np.ndarray | None) -> "TrafficState":
+        """Set the per-slot ages (N,) on this record; returns it."""
+        self.age = age
+        return self
 
     def read_only(self) -> "TrafficState":
         """A copy whose arrays cannot be written (what ``env.traffic`` hands out)."""
         c = self.copy()
         for a in (c.pos, c.heading, c.u, c.w, c.omega, c.active, c.goal, c.goal_heading, c.picture_pos,
-                  c.picture_vel):
+                  c.picture_vel, c.age):
             if a is not None:
                 a.setflags(write=False)
         return c

@@ -239,6 +239,9 @@ class FlowSpec:
         density: target instantaneous density, aircraft per 10,000 NM^2 (a record), or None.
         entry_rate: mean entries per hour of the demand (a record), or None.
         layout: how the tracks were drawn (a record), e.g. "isotropic".
+        max_flights: the most flights any episode of this scenario's family and options holds
+            (a function of the options alone, as ``slots``), or None (the scenario's own
+            flight count). The PettingZoo env names its possible agents by it.
     """
 
     warmup: float = 0.0
@@ -247,6 +250,7 @@ class FlowSpec:
     density: float | None = None
     entry_rate: float | None = None
     layout: str = "custom"
+    max_flights: int | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "warmup", require_real("flow.warmup", self.warmup, min_value=0.0))
@@ -258,6 +262,8 @@ class FlowSpec:
             if v is not None:
                 object.__setattr__(self, k, require_positive(f"flow.{k}", v))
         object.__setattr__(self, "layout", require_str("flow.layout", self.layout, max_len=100))
+        if self.max_flights is not None:
+            object.__setattr__(self, "max_flights", require_int("flow.max_flights", self.max_flights, min_value=1))
 
 
 @dataclass(frozen=True)
@@ -367,6 +373,9 @@ class Scenario:
                 raise InputError("flow", "flow applies to a timed scenario only (give start_time)")
             if not isinstance(self.flow, FlowSpec):
                 raise InputError("flow", f"flow must be a FlowSpec, got {describe(self.flow)}")
+            if self.flow.max_flights is not None and n > self.flow.max_flights:
+                raise InputError("flow.max_flights", f"the scenario holds {n} flights, more than its "
+                                                     f"flow.max_flights = {self.flow.max_flights}")
         self._check_physics()
 
     def _check_physics(self) -> None:

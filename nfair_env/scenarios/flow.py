@@ -149,6 +149,12 @@ def flow(
         lam = entry_rate(density, radius, u_d)
     span = duration + t_pre
     n_total = int(rng.poisson(lam * span))
+    # the most flights any seed draws (a function of the options: names the PettingZoo env's
+    # possible agents); a Poisson draw beyond mu + 10 sqrt(mu) + 10 has probability < 1e-20
+    mu = lam * span
+    max_flights = int(math.ceil(mu + 10.0 * math.sqrt(mu) + 10.0))
+    if n_total > max_flights:  # pragma: no cover - probability < 1e-20
+        raise InputError("density", f"this demand drew {n_total} flights, more than its bound {max_flights}")
     if n_total > MAX_FLIGHTS:
         raise InputError("density", f"this demand holds {n_total} flights, more than the {MAX_FLIGHTS} allowed; "
                                     "lower density, radius or duration")
@@ -229,7 +235,7 @@ def flow(
     z_lo, z_hi = float(levels.min()) - 3000 * FT, float(levels.max()) + 3000 * FT
     ws = Workspace("cylinder", (0.0, 0.0, 0.0), radius + 10 * NM, max(z_lo, 0.0), z_hi)
     spec = FlowSpec(warmup=warmup, logging_radius=logging_fraction * radius, center=(0.0, 0.0), density=density,
-                    entry_rate=lam * 3600.0, layout=layout)
+                    entry_rate=lam * 3600.0, layout=layout, max_flights=max_flights)
     limits = dict(overrides.pop("limits", None) or {})
     if speed_spread > 0 and "u_desired" not in limits:
         limits["u_desired"] = speed[idx]

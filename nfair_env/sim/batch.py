@@ -85,6 +85,14 @@ class StepOutput:
         final_obs: (B, N, obs_dim) float32 or None: in ``same_step`` mode, the last
             observation of the copies that ended (rows of other copies are their current ones).
         episode_metrics: {copy index: EpisodeMetrics} of the copies whose episode ended now.
+        end_obs: (B, N, obs_dim) float32 or None: timed traffic only, on a step where slots
+            ended and new flights then entered: the observation before they entered, so the
+            rows of the ended slots are their flights' last observations (a new flight may
+            take a slot freed on the same step; ``obs`` then holds its first observation).
+            None otherwise: the ended slots' last observations are their rows of ``obs``
+            (of ``final_obs`` for copies reset by ``same_step``).
+        flight: (B, N) int64 or None: timed traffic only, the flight flown in each slot during
+            this step (-1: empty), so the flight of a slot that ended is ``flight[b, i]``.
     """
 
     obs: np.ndarray
@@ -96,6 +104,15 @@ class StepOutput:
     reset_now: np.ndarray
     final_obs: np.ndarray | None
     episode_metrics: dict[int, EpisodeMetrics]
+    end_obs: np.ndarray | None = None
+    flight: np.ndarray | None = None
+
+    def last_obs(self) -> np.ndarray:
+        """(B, N, obs_dim): the rows of the slots that ended on this step are their last
+        observations (``end_obs``, else ``final_obs``, else ``obs``); other rows are not meaningful."""
+        if self.end_obs is not None:
+            return self.end_obs
+        return self.final_obs if self.final_obs is not None else self.obs
 
 
 def _cnz(x: np.ndarray) -> int:
@@ -440,12 +457,14 @@ class Simulator:
             idx = np.flatnonzero(reset_now)
             self.reset(copies=idx)
             stepping = ~reset_now
+        flight = np.stack([self.flight_log.slot_flights(b) for b in range(self.num_envs)]) if self.timed else None
         was_active, terminated, truncated, outcome = self._advance(a, stepping)
         rewards = self.rewards.total()
         rewards *= was_active
         finished: dict[int, EpisodeMetrics] = {}
+        pre_obs, placed = None, False
         if self.timed:
-            over = self._timed_step(outcome, stepping)
+            over, pre_obs, placed = self._timed_step(outcome, stepping)
             for b in np.flatnonzero(over).tolist():
                 finished[b] = self.last_episode_metrics[b] = self.episode_metrics(b)
         elif _cnz(outcome):
@@ -454,7 +473,10 @@ class Simulator:
                 finished[b] = self.last_episode_metrics[b] = self.metrics.finish(b)
         else:
             over = np.zeros(self.num_envs, bool)
-        obs = self.observe()
+        if pre_obs is not None and not placed:  # slots ended, no flight entered: nothing changed since
+            obs, end_obs = pre_obs, None
+        else:
+            obs, end_obs = self.observe(), pre_obs
         final_obs = None
         if finished:
             if self.autoreset_mode == "next_step":
@@ -463,7 +485,8 @@ class Simulator:
                 final_obs = obs
                 obs = self.reset(copies=np.flatnonzero(over))
                 reset_now = reset_now | over
-        return StepOutput(obs, rewards, terminated, truncated, outcome, over, reset_now, final_obs, finished)
+        return StepOutput(obs, rewards, terminated, truncated, outcome, over, reset_now, final_obs, finished, end_obs,
+                          flight)
 
     def _advance(self, actions: np.ndarray, stepping: np.ndarray | None):
         """Dynamics, proximity, rewards, terminations and metrics of one env step.
@@ -697,10 +720,15 @@ class Simulator:
         return in_los_any, None, None
 
     # ------------------------------------------------------------------ timed traffic
-    def _timed_step(self, outcome: np.ndarray, stepping: np.ndarray | None) -> np.ndarray:
+    def _timed_step(self, outcome: np.ndarray, stepping: np.ndarray | None):
         """After a step of timed traffic: record ended flights, count pair events, let due
-        flights enter; returns (B,) the copies whose episode is over (horizon reached, or
-        every flight has entered and ended)."""
+        flights enter.
+
+        Returns:
+            over: (B,) the copies whose episode is over (horizon reached, or every flight has
+            entered and ended); pre_obs: the observation before any flight entered when slots
+            ended and some copy had flights due (else None); placed: whether any flight entered.
+        """
         tr, sb, mt, log = self.traffic, self.scenarios, self.metrics, self.flight_log
         hold = sb.hold_time
         step_b = np.ones(self.num_envs, bool) if stepping is None else stepping
@@ -715,25 +743,32 @@ class Simulator:
             log.ended(b, slots, outcome[b, slots], float(tr.time[b]), mt.path_length[b, slots].copy(), straight)
         vel = tr.vel
         horizon = tr.steps >= sb.max_steps
+        spawn_b = []
         for b in np.flatnonzero(step_b).tolist():
             sc = sb.scenarios[b]
             act = np.flatnonzero(tr.active[b])
             log.record_pairs(b, float(tr.time[b]), hold, tr.pos[b], vel[b], act, sb.sep_h[b], sb.sep_v[b],
                              float(sb.lookahead[b]), sc.flow)
             if not horizon[b] and (log.next_due[b] <= tr.time[b] or log.copies[b].waiting):
-                self._spawn_due(b)
+                spawn_b.append(b)
+        # the ended slots' last observations, taken before a new flight may reuse their slot
+        pre_obs = self.observe() if ended_b.size and spawn_b else None
+        placed = False
+        for b in spawn_b:
+            placed |= self._spawn_due(b)
         over = step_b & (horizon | np.array([not tr.active[b].any() and not log.copies[b].pending
                                              for b in range(self.num_envs)]))
-        return over
+        return over, pre_obs, placed
 
-    def _spawn_due(self, b: int) -> None:
+    def _spawn_due(self, b: int) -> bool:
         """Let copy ``b``'s due flights enter, in order, each into a free slot and only where its
-        entry point is outside every airborne aircraft's protected zone (else it waits)."""
+        entry point is outside every airborne aircraft's protected zone (else it waits); True
+        when a flight entered."""
         tr, sb, log = self.traffic, self.scenarios, self.flight_log
         t = float(tr.time[b])
         due = log.due(b, t)
         if not due:
-            return
+            return False
         sc = sb.scenarios[b]
         clog = log.copies[b]
         placed_f: list[int] = []
@@ -764,6 +799,7 @@ class Simulator:
             sv = np.append(sv, sc.sep_v[f])
         if placed_f:
             self._place(b, np.asarray(placed_s), np.asarray(placed_f), t)
+        return bool(placed_f)
 
     def _place(self, b: int, slots: np.ndarray, flights: np.ndarray, t: float) -> None:
         """Put flights ``flights`` (K,) of copy ``b``'s timed scenario into ``slots`` (K,) at time ``t``."""
