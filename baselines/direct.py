@@ -7,6 +7,7 @@ up to the limited flight-path angle toward the goal altitude. It ignores all oth
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -85,8 +86,12 @@ class DirectPolicy:
         """``{agent: action}`` for the live agents."""
         traffic = env.traffic
         substeps = int(getattr(getattr(env, "config", None), "substeps", 1) or 1)
-        c = self.controls(traffic, env.scenario, env.scenario.dt * substeps)
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], env.scenario.limits)
+        sc = env.scenario
+        if sc.is_timed:  # flows: the scenario lists flights; the slots' limits are the env's live rows
+            sc = SimpleNamespace(limits=env.slot_batch.limits.row(0), dt=sc.dt, target_radius=sc.target_radius,
+                                 arrival_radius=sc.arrival_radius)
+        c = self.controls(traffic, sc, sc.dt * substeps)
+        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], sc.limits)
         actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)
 

@@ -860,8 +860,10 @@ class MVPPolicy:
 
     def _bind(self, env: "NfairParallelEnv") -> None:
         cfg = getattr(env, "config", None)
-        self._env_batch = ScenarioBatch.from_scenarios([env.scenario],
-                                                       sensing_radius=getattr(cfg, "sensing_radius", None))
+        live = getattr(env, "slot_batch", None) if env.scenario.is_timed else None
+        # flows: the env's live slot rows (they change as flights enter; scenario_id tells when)
+        self._env_batch = live if live is not None else ScenarioBatch.from_scenarios(
+            [env.scenario], sensing_radius=getattr(cfg, "sensing_radius", None))
         self._env_scenario = env.scenario
         self._step_time = env.scenario.dt * int(getattr(cfg, "substeps", 1) or 1)
 
@@ -882,7 +884,8 @@ class MVPPolicy:
             traffic.picture_pos, traffic.picture_vel = ts.picture_pos[None], ts.picture_vel[None]
         c = self.controls(traffic, self._env_batch, self._step_time)[0]
         self._env_steps += 1
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], env.scenario.limits)
+        lim = self._env_batch.limits.row(0) if env.scenario.is_timed else env.scenario.limits
+        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], lim)
         actions[~np.asarray(ts.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)
 

@@ -240,7 +240,8 @@ class NfairParallelEnv(ParallelEnv):
 
     @property
     def n_slots(self) -> int:
-        return len(self.possible_agents)
+        """N, the simulator's slots (the scenario's aircraft; flows: its ``slots``)."""
+        return self.sim.n_aircraft
 
     @property
     def history(self) -> dict[str, np.ndarray]:

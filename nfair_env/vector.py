@@ -48,6 +48,24 @@ class NfairVectorEnv:
     * ``"final_obs"`` / ``"_final_obs"``: in ``same_step`` mode, the last (B, N, obs_dim)
       observation of the copies that ended, and the (B,) mask of those copies.
 
+    **Flows** (timed scenarios, e.g. ``vector_env("flow", ...)``): the B x N rows are
+    *slots*, and each flight flown in a slot is one slot-episode. A slot whose flight ends
+    reports ``terminated``/``truncated`` on that step; a new flight entering a slot starts a
+    new slot-episode there (its first observation is the slot's row of ``obs``, on the step
+    it enters: slot-level autoreset is "same step"). A new flight may take a slot freed on
+    the same step, so the ended flight's last observation comes separately. Extra infos:
+
+    * ``"flight"``: (B, N) int64, the flight in each slot now (-1: empty);
+    * ``"entered"``: (B, N) bool, slots a new flight entered on this step (not at a copy's reset);
+    * ``"ended_flight"``: (B, N) int64, the flight that ended in each slot on this step (-1);
+    * ``"slot_final_obs"`` / ``"_slot_final_obs"``: when any slot ended, (B, N, obs_dim)
+      whose rows at the (B, N) mask ``_slot_final_obs`` are the ended flights' last observations.
+
+    The copy's episode (the demand) ends at its horizon or once every flight has entered and
+    ended (``"episode_over"``), and autoresets as above. This replaces respawning as the way
+    to fly continuous traffic: the traffic is the seeded demand, so every policy meets the
+    same flights and the flow metrics (``EpisodeMetrics.flow``) stay meaningful.
+
     Args:
         scenario: a registered name, a JSON file or a :class:`Scenario`.
         num_envs: B >= 1.
@@ -117,6 +135,8 @@ class NfairVectorEnv:
         if out.final_obs is not None:
             infos["final_obs"] = out.final_obs
             infos["_final_obs"] = out.episode_over
+        if self.sim.timed:
+            infos.update(flight_infos(self.sim, out))
         return out.obs, out.rewards.astype(np.float32), out.terminated, out.truncated, infos
 
     def episode_metrics(self, b: int = 0) -> EpisodeMetrics | None:
@@ -135,6 +155,23 @@ class NfairVectorEnv:
     def __repr__(self) -> str:
         return (f"NfairVectorEnv({self.sim.scenario_spec!r}, num_envs={self.num_envs}, "
                 f"n_aircraft={self.n_aircraft}, autoreset_mode={self.sim.autoreset_mode!r})")
+
+
+def flight_infos(sim: Simulator, out: Any) -> dict[str, np.ndarray]:
+    """The flow infos of one step (:class:`NfairVectorEnv`'s docstring) from its ``StepOutput``."""
+    tr = sim.traffic
+    now = np.stack([sim.flight_log.slot_flights(b) for b in range(sim.num_envs)])
+    now = np.where(tr.active, now, -1)
+    ended = out.outcome > 0
+    infos: dict[str, Any] = {
+        "flight": now,
+        "entered": tr.active & (tr.age == 0) & ~out.reset_now[:, None],
+        "ended_flight": np.where(ended, out.flight, -1),
+    }
+    if ended.any():
+        infos["slot_final_obs"] = out.last_obs()
+        infos["_slot_final_obs"] = ended
+    return infos
 
 
 #: ``infos["outcome"]`` codes.

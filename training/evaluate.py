@@ -99,6 +99,9 @@ def policy_env_kwargs(policy) -> dict[str, Any]:
 def run_episode(env, policy, seed: int) -> dict[str, Any]:
     """Run one seeded episode to its end (the env truncates, so this terminates).
 
+    The loop runs until ``env.episode_over`` (flows: ``env.agents`` may be empty for a while
+    between flights), bounded by the env's horizon.
+
     Returns:
         {"seed", "metrics" (EpisodeMetrics dict), "policy_stats" (dict, if the policy has
         ``episode_stats()``), "wall_s"}.
@@ -106,8 +109,12 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     env.reset(seed=seed)
     policy.reset(env)
-    while env.agents:
-        env.step(policy.act(env))
+    for _ in range(env.max_steps + 1):  # bounded: the env ends the episode at max_steps
+        if env.episode_over:
+            break
+        env.step(policy.act(env) if env.agents else {})
+    if not env.episode_over:  # pragma: no cover - guarded by the env's truncation
+        raise RuntimeError(f"seed {seed}: the episode did not end within max_steps = {env.max_steps}")
     out: dict[str, Any] = {"seed": int(seed), "metrics": flat_metrics(env.episode_metrics())}
     stats = getattr(policy, "stats", None)
     if stats is not None and hasattr(stats, "as_dict"):

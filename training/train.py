@@ -277,7 +277,7 @@ def _callbacks():
 def make_training_env(
     scenario: Any, n_envs: int, env_kwargs: dict[str, Any], residual: bool, reference: str = "auto",
     scale: float = DEFAULT_SCALE, obs_includes_nf_action: bool = True, safety_sep: float | None = None,
-    respawn: bool = True, seed: int | None = None, safety_case2: bool = False, schedule: str | None = None,
+    respawn: bool | None = None, seed: int | None = None, safety_case2: bool = False, schedule: str | None = None,
     decision_every: int = 1, cooperation: float = 0.5,
 ) -> NfairVecEnv:
     """The :class:`NfairVecEnv` used for training (with a :class:`ResidualHook` if residual, a
@@ -562,10 +562,12 @@ def _train_run(
     venv = make_training_env(
         scenario, n_envs, env_kwargs_full, residual, reference=meta["reference"] or "auto", scale=meta["scale"],
         obs_includes_nf_action=meta["obs_includes_nf_action"], safety_sep=meta["safety_sep"],
-        safety_case2=bool(meta.get("safety_case2", False)), respawn=True, schedule=meta.get("schedule"),
+        safety_case2=bool(meta.get("safety_case2", False)), respawn=None, schedule=meta.get("schedule"),
         decision_every=int(meta.get("decision_every", 1)), cooperation=float(meta.get("cooperation") or 0.5),
     )
-    venv_m = VecMonitor(venv)
+    # flows: the VecEnv reports per-flight episodes itself (VecMonitor would count the empty
+    # steps between flights in a slot)
+    venv_m = venv if venv.flows else VecMonitor(venv)
     out_dir.mkdir(parents=True, exist_ok=True)  # only once the scenario and settings were accepted
     tb = str(out_dir / "tb") if tensorboard else None
 

@@ -31,6 +31,27 @@ Per-aircraft episode semantics (what SB3's PPO/SAC buffers see):
   (GAE/n-step targets stop there), and a dead chain only bootstraps into *later* samples.
   Use ``respawn=True`` to train; dead steps are wasted samples.
 
+Flows (timed scenarios, e.g. ``NfairVecEnv("flow", ...)``): continuous traffic comes from the
+scenario's own demand, not from respawning (``respawn`` defaults to None: flows for a timed
+scenario, respawning otherwise; ``respawn=True`` with a timed scenario is an error). Each
+VecEnv index is a *slot*; each flight flown in it is one slot-episode:
+
+* a slot whose flight ends gives ``done = True`` with ``terminal_observation`` (the flight's
+  last observation, taken before a new flight may take the slot on the same step),
+  ``TimeLimit.truncated``, ``outcome``, ``reward_terms``, ``flight`` (its index in the demand)
+  and ``episode = {"r": return, "l": length (VecEnv steps), "flight": f}`` (SB3's Monitor keys,
+  so ``ep_info_buffer`` logs per-flight returns; do not wrap in ``VecMonitor``, which would
+  count the empty steps between flights);
+* a new flight entering a slot starts its slot-episode with its first observation as that
+  slot's row (``infos[k]["entered"] = True``, ``flight``); a :class:`SlotHook` gets it as
+  ``on_respawn``, so per-slot controller memory starts clean;
+* an empty slot (no flight) is *dead*: zero observation, reward 0, ``done = False``,
+  ``infos[k]["dead"] = True``, actions ignored. The flow family's ``slots`` (its capacity)
+  sets how many rows are dead on average (slots - mean airborne);
+* when the copy's episode ends (its horizon, or every flight has entered and ended) the
+  slots still flying are truncated (``done``, ``TimeLimit.truncated = True``) and the copy
+  is reset with the next seed of its generator (a new demand).
+
 Seeding: :meth:`seed` (called by ``PPO(..., seed=s)``) builds one ``numpy`` generator per copy
 from ``SeedSequence(s)``; every reset of a copy (the first and the automatic ones) draws its
 ``reset(seed=...)`` from that copy's generator, so runs with the same seed are identical.
@@ -122,8 +143,9 @@ class NfairVecEnv(VecEnv):
         n_envs: number of copies B (>= 1).
         env_kwargs: keyword arguments of ``nfair_env.parallel_env`` (EnvConfig fields such as
             ``substeps``/``max_steps`` and scenario options such as ``n_aircraft``).
-        respawn: continuous traffic (True, training) or faithful episodes (False); see the
-            module docstring for the exact ``done`` semantics.
+        respawn: continuous traffic by respawning (True, training) or faithful episodes
+            (False); None (default): flows for a timed scenario (its demand is the continuous
+            traffic; ``True`` is then an error), else True. See the module docstring.
         action_transform: optional ``f(sim, actions (B, N, 3)) -> (B, N, 3)`` applied before
             stepping (after the hook's ``transform``).
         hook: optional :class:`SlotHook`.
@@ -143,7 +165,7 @@ class NfairVecEnv(VecEnv):
         scenario: Any = "random_atc",
         n_envs: int = 1,
         env_kwargs: dict[str, Any] | None = None,
-        respawn: bool = True,
+        respawn: bool | None = None,
         action_transform: ActionTransform | None = None,
         hook: SlotHook | None = None,
         seed: int | None = None,
@@ -162,7 +184,13 @@ class NfairVecEnv(VecEnv):
         self.n_aircraft = self.sim.n_aircraft
         self.envs = [CopyView(self.sim, k) for k in range(self.n_copies)]
         self.scenario = scenario
-        self.respawn = bool(respawn)
+        #: flows: the scenario's demand enters and leaves (module docstring), no respawning
+        self.flows = self.sim.timed
+        if self.flows and respawn:
+            raise ValueError("respawn=True does not apply to flows (a timed scenario such as 'flow'): its flights "
+                             "enter and leave on the demand's schedule, which replaces respawning as the way to "
+                             "train on continuous traffic; leave respawn=None")
+        self.respawn = (not self.flows) if respawn is None else bool(respawn)
         self.action_transform = action_transform
         self.hook = hook if hook is not None else SlotHook()
         clip = float(self.sim.config.obs_clip)
@@ -178,6 +206,8 @@ class NfairVecEnv(VecEnv):
         self._rngs: list[np.random.Generator] | None = None
         self._seed_value: int | None = None
         self._dead = np.zeros((self.n_copies, self.n_aircraft), bool)
+        self._ep_ret = np.zeros(self.num_envs)
+        self._ep_len = np.zeros(self.num_envs, np.int64)
         self.hook.setup(self.sim)
         if seed is not None:
             self.seed(seed)
@@ -208,12 +238,19 @@ class NfairVecEnv(VecEnv):
     def _reset_copies(self, copies: np.ndarray) -> None:
         """Reset the copies ``copies`` with seeds from their own generators."""
         self.sim.reset(seed=[self._next_seed(int(k)) for k in copies], copies=copies)
-        self._dead[copies] = False
+        self._dead[copies] = ~self.sim.traffic.active[copies] if self.flows else False
+        if self.flows:
+            rows = (np.asarray(copies)[:, None] * self.n_aircraft + np.arange(self.n_aircraft)).reshape(-1)
+            self._ep_ret[rows] = 0.0
+            self._ep_len[rows] = 0
         self.hook.on_reset(self.sim, copies)
 
     def reset(self) -> VecEnvObs:
         self._reset_copies(np.arange(self.n_copies))
         obs = self.hook.observe(self.sim, self.sim.observe())
+        if self.flows:  # empty slots are dead (module docstring)
+            obs = np.array(obs, copy=True)
+            obs[self._dead] = 0.0
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
@@ -245,6 +282,8 @@ class NfairVecEnv(VecEnv):
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:
             raise RuntimeError("call step_async() before step_wait()")
+        if self.flows:
+            return self._step_flows()
         sim, hook = self.sim, self.hook
         held = self._actions
         self._actions = None
@@ -318,6 +357,79 @@ class NfairVecEnv(VecEnv):
             self._dead |= ended & ~over[:, None]
         if over.any():
             self._reset_copies(np.flatnonzero(over))
+
+    def _step_flows(self) -> VecEnvStepReturn:
+        """One VecEnv step of flows (module docstring): K simulator steps, slots as slot-episodes."""
+        sim, hook, n = self.sim, self.hook, self.n_aircraft
+        held = self._actions
+        self._actions = None
+        infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
+        live0 = ~self._dead.reshape(-1)  # slots with a flight at the decision's start
+        dones = np.zeros(self.num_envs, bool)
+        total = np.zeros(self.num_envs)
+        entered = np.zeros((self.n_copies, n), bool)
+        for _ in range(self.decision_every):  # bounded: K simulator steps per decision
+            acts = hook.transform(sim, held)
+            if self.action_transform is not None:
+                acts = self.action_transform(sim, acts)
+            out = sim._step(np.asarray(acts, dtype=np.float64))
+            r = np.asarray(hook.reward(sim, out, out.rewards), dtype=np.float64).reshape(-1)
+            total += np.where(live0 & ~dones, r, 0.0)  # credited to the flight that began the decision
+            step_ended = out.terminated | out.truncated
+            if step_ended.any():
+                self._flows_ended(out, step_ended, infos, dones)
+            tr = sim.traffic
+            new = tr.active & (tr.age == 0) & ~out.reset_now[:, None]
+            if new.any():
+                hook.on_respawn(sim, new)
+                entered |= new
+            over = out.episode_over
+            if over.any():
+                self._reset_copies(np.flatnonzero(over))
+                entered[over] = False
+        tr = sim.traffic
+        rewards = total.astype(np.float32)
+        # per-flight returns: the decision's reward to the flights that flew it
+        self._ep_ret += np.where(live0, total, 0.0)
+        self._ep_len += live0
+        for k in np.flatnonzero(dones).tolist():  # only the slots whose flight ended
+            infos[k]["episode"] = {"r": float(self._ep_ret[k]), "l": int(self._ep_len[k]),
+                                   "flight": infos[k].get("flight")}
+        flying = tr.active.reshape(-1)
+        self._ep_ret[dones | ~flying] = 0.0
+        self._ep_len[dones | ~flying] = 0
+        fresh = entered.reshape(-1)
+        self._ep_ret[fresh] = 0.0
+        self._ep_len[fresh] = 0
+        now = np.stack([sim.flight_log.slot_flights(b) for b in range(self.n_copies)]).reshape(-1)
+        for k in np.flatnonzero(fresh & flying).tolist():  # the slots a new flight entered
+            infos[k]["entered"] = True
+            infos[k]["flight"] = int(now[k])
+        self._dead = ~tr.active
+        obs = np.array(hook.observe(sim, sim.observe()), dtype=np.float32, copy=True)
+        obs[self._dead] = 0.0
+        for k in np.flatnonzero(self._dead.reshape(-1) & ~dones).tolist():
+            infos[k]["dead"] = True
+        return obs.reshape(self.num_envs, self._obs_dim), rewards, dones, infos
+
+    def _flows_ended(self, out, ended: np.ndarray, infos: list[dict], dones: np.ndarray) -> None:
+        """Infos of the slots whose flight ended on one simulator step (flows)."""
+        sim, n = self.sim, self.n_aircraft
+        cb, sl = np.nonzero(ended)
+        term_obs = self.hook.terminal(sim, out.last_obs()[cb, sl], cb, sl)
+        for m, (k, i) in enumerate(zip(cb.tolist(), sl.tolist())):  # only the slots that ended
+            j = k * n + i
+            if dones[j]:  # a flight that entered and ended within one decision: uncredited, skipped
+                continue
+            info = infos[j]
+            info["outcome"] = OUTCOME_NAMES[int(out.outcome[k, i])]
+            info["reward_terms"] = sim.reward_breakdown(k, i)
+            info["flight"] = int(out.flight[k, i])
+            if k in out.episode_metrics:
+                info["episode_metrics"] = out.episode_metrics[k].to_dict()
+            info["terminal_observation"] = np.asarray(term_obs[m], np.float32)
+            info["TimeLimit.truncated"] = bool(out.truncated[k, i] and not out.terminated[k, i])
+            dones[j] = True
 
     # ------------------------------------------------------------------ misc API
     def close(self) -> None:

@@ -31,7 +31,7 @@ import numpy as np
 
 from ..aircraft import Fleet
 from ..units import FL, FT, NM
-from ..validation import InputError, describe, require_choice, require_real
+from ..validation import InputError, describe, require_choice, require_int, require_real
 from .base import FlowSpec, Scenario, Workspace
 from .builder import build_scenario, check_overrides
 from .defaults import frame_defaults
@@ -86,6 +86,7 @@ def flow(
     layout: str = "isotropic",
     steady_state: bool = True,
     logging_fraction: float = 0.8,
+    slots: int | None = None,
     units: str = "si",
     **overrides: Any,
 ) -> Scenario:
@@ -107,6 +108,10 @@ def flow(
         layout: "isotropic" (isotropic random lines).
         steady_state: place the flights airborne at t = 0 (default) or start empty.
         logging_fraction: the logging disc's radius as a share of R, in (0, 1].
+        slots: simultaneous aircraft (the simulator's capacity), default the mean airborne
+            count + 6 standard deviations + 10. Fewer slots waste fewer rows of an RL batch
+            (an empty slot is a dead row); a flight that finds none waits and is counted
+            (``capacity_waits``).
         units: "si" only (the flow family is in ATC units).
         overrides: Scenario fields (sep_h, sep_v, lookahead, dt, arrival_radius, ...).
 
@@ -231,7 +236,10 @@ def flow(
         idx, start, goal, heading, t0 = idx[keep2], start[keep2], goal[keep2], heading[keep2], t0[keep2]
 
     mean_air = density / DENSITY_AREA * math.pi * radius**2
-    slots = int(math.ceil(mean_air + 6.0 * math.sqrt(mean_air) + 10.0))  # from the options alone
+    if slots is None:
+        slots = int(math.ceil(mean_air + 6.0 * math.sqrt(mean_air) + 10.0))  # from the options alone
+    else:
+        slots = require_int("slots", slots, min_value=1, max_value=100_000)
     z_lo, z_hi = float(levels.min()) - 3000 * FT, float(levels.max()) + 3000 * FT
     ws = Workspace("cylinder", (0.0, 0.0, 0.0), radius + 10 * NM, max(z_lo, 0.0), z_hi)
     spec = FlowSpec(warmup=warmup, logging_radius=logging_fraction * radius, center=(0.0, 0.0), density=density,

@@ -8,9 +8,16 @@ RLlib's own ``ParallelPettingZooEnv`` sets ``__all__`` to ``all(terminateds.valu
 ``all(truncateds.values())`` over the agents of *this* step. When one aircraft terminates
 (arrives, collides) on the step the others are truncated, neither is all-True, RLlib keeps
 the episode open and steps an env with no agents left. Here ``__all__`` comes from the live
-agents: the episode is over exactly when ``env.agents`` is empty, and it is reported as
-truncated if any agent was truncated on that step (RLlib then bootstraps those agents'
-values), else as terminated. Per-agent flags are passed through unchanged.
+agents: the episode is over exactly when ``env.episode_over`` (every aircraft has ended;
+for flows, the horizon or every flight entered and ended: ``env.agents`` may be empty for a
+while between flights), and it is reported as truncated if any agent was truncated on that
+step (RLlib then bootstraps those agents' values), else as terminated. Per-agent flags are
+passed through unchanged.
+
+Flows (timed scenarios, e.g. ``{"scenario": "flow", ...}``): agents are flights
+(``flight_{f}``), entering on the step their first observation arrives and leaving on their
+last; RLlib's multi-agent episodes take agents that join late. The step between flights
+returns empty dicts and takes an empty action dict.
 
 Example (one machine, 2 env runners)::
 
@@ -82,7 +89,7 @@ class NfairMultiAgentEnv(MultiAgentEnv):
         """
         obs, rew, term, trunc, infos = self.par_env.step(action_dict)
         self.agents = list(obs)
-        over = not self.par_env.agents
+        over = self.par_env.episode_over
         any_trunc = any(trunc.values())
         term["__all__"] = over and not any_trunc
         trunc["__all__"] = over and any_trunc

@@ -11,6 +11,18 @@ The settings that work with aircraft leaving the episode at different steps:
   ``(..., N, obs_dim)`` tensor.
 * ``return_state=True`` adds nfair's global state (``state``, ``(N * 13,)``) for centralised critics.
 
+Flows (timed scenarios, e.g. ``"flow"``): :func:`make_torchrl_env` refuses them (TorchRL's
+``PettingZooWrapper`` needs every possible agent in the reset observations, and flights
+enter later); the native envs run them with the *slots* as the agent axis (N = the
+scenario's ``slots``). Per slot, ``("aircraft", "done" | "terminated" | "truncated")`` is
+True on the step its flight ends (not sticky: a later flight in the slot starts a new
+trajectory), ``("aircraft", "mask")`` is True where a flight flies and its observation is
+shown, ``("aircraft", "reward")`` goes to the flights that flew the step; root ``done`` is
+the episode's end (the horizon, or every flight entered and ended) and TorchRL resets then.
+A new flight that takes a slot on the step its previous flight ended is shown one step later
+(the slot shows the ended flight's last observation, mask False); it flies that step with
+action 0 (nominal speed, level, straight) and then is controlled from its observation.
+
 Do not combine with ``keep_finished_agents=True`` (TorchRL masks agents itself, and builds
 its info spec from the reset infos).
 
@@ -55,6 +67,10 @@ def make_torchrl_env(scenario: Any = "paper5", return_state: bool = True, device
     if kwargs.get("keep_finished_agents"):
         raise ValueError("keep_finished_agents must be False with TorchRL (it masks finished agents itself)")
     env = nfair_env.parallel_env(scenario=scenario, **kwargs)
+    if env.timed:
+        raise ValueError("flows (timed scenarios) do not fit TorchRL's PettingZooWrapper, which needs every agent in "
+                         "the reset observations while flights enter later: use NfairTorchRLEnv or "
+                         "NfairTorchRLVectorEnv (slots as the agent axis)")
     return PettingZooWrapper(env, return_state=return_state, group_map={GROUP: list(env.possible_agents)},
                              use_mask=True, done_on_any=False, categorical_actions=False, seed=seed, device=device)
 
@@ -127,6 +143,8 @@ class NfairTorchRLEnv(EnvBase):
         )
         self._term = np.zeros(n, bool)
         self._trunc = np.zeros(n, bool)
+        self.timed = pe.timed
+        self._mask = np.zeros(n, bool)  # flows: slots shown as flying (module docstring)
 
     def _out(self, obs: np.ndarray, active: np.ndarray) -> dict:
         t = torch.as_tensor
@@ -148,8 +166,26 @@ class NfairTorchRLEnv(EnvBase):
         self._term[:] = False
         self._trunc[:] = False
         obs = self.par_env.observe_slots()
+        if self.timed:
+            self._mask = self.par_env.sim.traffic.active[0].copy()
+            return self._td(self._flow_out(obs * self._mask[:, None], self._mask, False))
         active = np.ones(self.n_agents, bool)
         return self._td(self._out(obs, active))
+
+    def _flow_out(self, obs: np.ndarray, mask: np.ndarray, over: bool) -> dict:
+        """Flows: per-slot flags of this step only, root flags from the episode's end."""
+        t, dev = torch.as_tensor, self.device
+        term, trunc = self._term, self._trunc
+        out = {GROUP: {"observation": t(obs.astype(np.float32), device=dev), "mask": t(mask.copy(), device=dev),
+                       "done": t((term | trunc)[:, None].copy(), device=dev),
+                       "terminated": t(term[:, None].copy(), device=dev),
+                       "truncated": t(trunc[:, None].copy(), device=dev)}}
+        out["done"] = t([bool(over)], device=dev)
+        out["terminated"] = t([bool(over and not trunc.any())], device=dev)
+        out["truncated"] = t([bool(over and trunc.any())], device=dev)
+        if self.return_state:
+            out["state"] = t(self.par_env.state(), device=dev)
+        return out
 
     def _td(self, out: dict) -> TensorDict:
         out[GROUP] = TensorDict(out[GROUP], batch_size=(self.n_agents,), device=self.device)
@@ -158,6 +194,8 @@ class NfairTorchRLEnv(EnvBase):
     def _step(self, tensordict):
         act = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
         pe = self.par_env
+        if self.timed:
+            return self._flow_step(act)
         was = ~(self._term | self._trunc)  # flying before the step
         act[~was] = 0.0  # rows of finished aircraft are ignored (may be anything)
         obs, rew, term, trunc, _ = pe.step_slots(act)
@@ -165,6 +203,21 @@ class NfairTorchRLEnv(EnvBase):
         self._trunc |= trunc
         obs = obs * was[:, None]
         out = self._out(obs.astype(np.float32), ~(self._term | self._trunc))
+        out[GROUP]["reward"] = torch.as_tensor((rew * was)[:, None], dtype=torch.float32, device=self.device)
+        return self._td(out)
+
+    def _flow_step(self, act: np.ndarray):
+        pe = self.par_env
+        was = self._mask  # slots whose flight the policy saw
+        act[~was] = 0.0
+        obs, rew, term, trunc, _ = pe.step_slots(act)
+        ended = term | trunc
+        active = pe.sim.traffic.active[0]
+        last = pe.last_step.last_obs()[0]
+        obs = np.where(ended[:, None], last, obs * active[:, None])
+        self._term, self._trunc = term.copy(), trunc.copy()
+        self._mask = active & ~ended  # a slot reused on the step it ended is shown next step
+        out = self._flow_out(obs, self._mask, pe.episode_over)
         out[GROUP]["reward"] = torch.as_tensor((rew * was)[:, None], dtype=torch.float32, device=self.device)
         return self._td(out)
 
@@ -243,6 +296,9 @@ class NfairTorchRLVectorEnv(EnvBase):
         self._term = np.zeros((b, n), bool)
         self._trunc = np.zeros((b, n), bool)
         self._was_reset = False
+        self.timed = self.venv.sim.timed
+        self._mask = np.zeros((b, n), bool)  # flows: slots shown as flying (module docstring)
+        self._over = np.zeros(b, bool)
 
     def _out(self, obs: np.ndarray) -> TensorDict:
         t = torch.as_tensor
@@ -250,6 +306,8 @@ class NfairTorchRLVectorEnv(EnvBase):
         term, trunc = self._term, self._trunc
         ended = term | trunc
         b, n = term.shape
+        if self.timed:
+            return self._flow_out(obs)
         group = TensorDict({"observation": t(obs, device=dev), "mask": t(~ended, device=dev),
                             "done": t(ended[..., None].copy(), device=dev),
                             "terminated": t(term[..., None].copy(), device=dev),
@@ -277,10 +335,34 @@ class NfairTorchRLVectorEnv(EnvBase):
         self.venv.reset(seed=seed, options=None if copies is None else {"copies": copies})
         self._seed = None
         self._was_reset = True
-        return self._out(self.venv.sim.observe())
+        obs = self.venv.sim.observe()
+        if self.timed:
+            rows = slice(None) if copies is None else copies
+            self._mask[rows] = self.venv.sim.traffic.active[rows]
+            self._over[rows] = False
+            obs = obs * self._mask[..., None]
+        return self._out(obs)
+
+    def _flow_out(self, obs: np.ndarray) -> TensorDict:
+        """Flows: per-slot flags of this step only, root flags from each copy's episode end."""
+        t, dev = torch.as_tensor, self.device
+        term, trunc, over = self._term, self._trunc, self._over[:, None]
+        b, n = term.shape
+        group = TensorDict({"observation": t(obs.astype(np.float32), device=dev), "mask": t(self._mask.copy(), device=dev),
+                            "done": t((term | trunc)[..., None].copy(), device=dev),
+                            "terminated": t(term[..., None].copy(), device=dev),
+                            "truncated": t(trunc[..., None].copy(), device=dev)}, batch_size=(b, n), device=dev)
+        out = {GROUP: group, "done": t(over.copy(), device=dev),
+               "terminated": t(over & ~trunc.any(axis=1, keepdims=True), device=dev),
+               "truncated": t(over & trunc.any(axis=1, keepdims=True), device=dev)}
+        if self.return_state:
+            out["state"] = t(self.venv.state(), device=dev)
+        return TensorDict(out, batch_size=self.batch_size, device=dev)
 
     def _step(self, tensordict):
         act = tensordict.get((GROUP, "action")).detach().cpu().numpy().astype(np.float64)
+        if self.timed:
+            return self._flow_step(act)
         was = ~(self._term | self._trunc)  # flying before the step
         act[~was] = 0.0  # rows of finished aircraft are ignored (may be anything)
         obs, rew, term, trunc, _ = self.venv.step(act)
@@ -294,3 +376,20 @@ class NfairTorchRLVectorEnv(EnvBase):
     def _set_seed(self, seed: int | None):
         self._seed = seed
         return seed
+
+    def _flow_step(self, act: np.ndarray):
+        was = self._mask  # slots whose flight the policy saw
+        act[~was] = 0.0
+        obs, rew, term, trunc, info = self.venv.step(act)
+        ended = term | trunc
+        active = self.venv.sim.traffic.active
+        if "slot_final_obs" in info:
+            obs = np.where(ended[..., None], info["slot_final_obs"], obs * active[..., None])
+        else:
+            obs = obs * active[..., None]
+        self._term, self._trunc = term.copy(), trunc.copy()
+        self._mask = active & ~ended  # a slot reused on the step it ended is shown next step
+        self._over = self._over | info["episode_over"]
+        out = self._out(obs)
+        out.set((GROUP, "reward"), torch.as_tensor((rew * was)[..., None], dtype=torch.float32, device=self.device))
+        return out
