@@ -16,7 +16,7 @@ def _rollout(make_env: Callable, seed: int, max_steps: int) -> dict[str, list]:
     rng = np.random.default_rng(seed)
     rec: dict[str, list] = {"obs": [obs], "rew": [], "pos": [env.traffic.pos.copy()], "agents": [list(env.agents)]}
     for _ in range(max_steps):
-        if not env.agents:
+        if getattr(env, "episode_over", not env.agents):
             break
         acts = {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in env.agents}
         obs, rew, term, trunc, _ = env.step(acts)
@@ -47,13 +47,14 @@ def check_spaces_and_limits(make_env: Callable, seed: int = 0, max_steps: int = 
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed + 1)
     lim = env.scenario.limits
+    slot_lim = None
     for t in range(max_steps):
         for a, o in obs.items():
             space = env.observation_space(a)
             assert o.dtype == np.float32, f"{a}: observation dtype {o.dtype} != float32"
             assert np.all(np.isfinite(o)), f"{a}: non-finite observation at step {t}"
             assert space.contains(o), f"{a}: observation outside its space at step {t}"
-        if not env.agents:
+        if getattr(env, "episode_over", not env.agents):
             break
         # mix of random, extreme (+/-1 corners) and out-of-box values (clipped by the env)
         kind = t % 3
@@ -65,11 +66,14 @@ def check_spaces_and_limits(make_env: Callable, seed: int = 0, max_steps: int = 
                 acts[a] = rng.choice([-1.0, 1.0], 3).astype(np.float32)
             else:
                 acts[a] = rng.uniform(-5, 5, 3).astype(np.float32)
+        if getattr(env, "timed", False):
+            slot_lim = env.slot_batch.limits.row(0)  # the limits the actions were applied under
         obs, _, _, _, _ = env.step(acts)
         st = env.traffic
         idx = [env.agent_index(a) for a in acts]
         u, w, om = st.u[idx], st.w[idx], st.omega[idx]
-        sub = lim.subset(np.asarray(idx))
+        # flows: the scenario lists flights; the slots' limits are the env's live rows (set as flights entered)
+        sub = slot_lim.subset(np.asarray(idx)) if slot_lim is not None else lim.subset(np.asarray(idx))
         assert np.all(np.isfinite(st.pos)), f"non-finite positions at step {t}"
         assert np.all((u >= sub.u_min - 1e-12) & (u <= sub.u_max + 1e-12)), f"speed limit broken at step {t}"
         assert np.all(np.abs(om) <= sub.omega_max * (1 + 1e-12)), f"turn-rate limit broken at step {t}"

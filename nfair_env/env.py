@@ -33,20 +33,29 @@ def max_flights(template: Scenario) -> int:
 
 
 class _Spaces(Mapping):
-    """{agent: space}, one instance per agent built on first use (flows have many possible agents)."""
+    """{agent: space}, one instance per agent built on first use (flows have many possible agents).
 
-    def __init__(self, agents: list[str], make: Any) -> None:
+    With ``seeded``, the space of the k-th possible agent is seeded k when built (flights join
+    after the reset, when PettingZoo's seed tests seed the spaces of ``env.agents``; so equal
+    envs sample equal actions for a flight that joins later).
+    """
+
+    def __init__(self, agents: list[str], make: Any, seeded: bool = False) -> None:
         self._agents = agents
-        self._known = set(agents)
+        self._known = {a: k for k, a in enumerate(agents)}
         self._make = make
+        self._seeded = seeded
         self._built: dict[str, spaces.Space] = {}
 
     def __getitem__(self, agent: str) -> spaces.Space:
         sp = self._built.get(agent)
         if sp is None:
-            if agent not in self._known:
+            k = self._known.get(agent)
+            if k is None:
                 raise KeyError(agent)
             sp = self._built[agent] = self._make()
+            if self._seeded:
+                sp.seed(k)
         return sp
 
     def __iter__(self) -> Iterator[str]:
@@ -71,7 +80,8 @@ class NfairParallelEnv(ParallelEnv):
     function of the options alone; a fixed timed scenario: its flight count), so every
     episode's flights are possible agents and ``observation_space(agent)`` /
     ``action_space(agent)`` hold for each (built on first use). Flights that never enter
-    in an episode never appear. ``env.agents`` can be empty for a while between flights:
+    in an episode never appear (each flight's spaces are seeded with its index when first
+    built, so equal envs sample equal actions for flights that join late). ``env.agents`` can be empty for a while between flights:
     the episode is over when :attr:`episode_over` is True (the horizon, or every flight has
     entered and ended); ``step({})`` advances an empty sky. ``infos[agent]`` always holds
     ``flight`` (its index) and ``slot`` (the simulator slot it flies in); a flight's slot
@@ -160,8 +170,9 @@ class NfairParallelEnv(ParallelEnv):
         clip = float(self.config.obs_clip)
         # One space instance per agent, so seeding one agent's space does not seed another's.
         self.observation_spaces = _Spaces(self.possible_agents, lambda: spaces.Box(-clip, clip, (self.sim.obs_dim,),
-                                                                                  np.float32))
-        self.action_spaces = _Spaces(self.possible_agents, lambda: spaces.Box(-1.0, 1.0, (3,), np.float32))
+                                                                                  np.float32), self.timed)
+        self.action_spaces = _Spaces(self.possible_agents, lambda: spaces.Box(-1.0, 1.0, (3,), np.float32),
+                                     self.timed)
         self.state_space = state_space(n)
         self._over = True
         #: the :class:`~nfair_env.sim.batch.StepOutput` of the last :meth:`step_slots` (adapters read

@@ -239,14 +239,12 @@ class NfairVecEnv(VecEnv):
         """Reset the copies ``copies`` with seeds from their own generators."""
         self.sim.reset(seed=[self._next_seed(int(k)) for k in copies], copies=copies)
         self._dead[copies] = ~self.sim.traffic.active[copies] if self.flows else False
-        if self.flows:
-            rows = (np.asarray(copies)[:, None] * self.n_aircraft + np.arange(self.n_aircraft)).reshape(-1)
-            self._ep_ret[rows] = 0.0
-            self._ep_len[rows] = 0
         self.hook.on_reset(self.sim, copies)
 
     def reset(self) -> VecEnvObs:
         self._reset_copies(np.arange(self.n_copies))
+        self._ep_ret[:] = 0.0  # flows: per-flight returns (an automatic reset's rows are cleared by step)
+        self._ep_len[:] = 0
         obs = self.hook.observe(self.sim, self.sim.observe())
         if self.flows:  # empty slots are dead (module docstring)
             obs = np.array(obs, copy=True)
