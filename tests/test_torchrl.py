@@ -52,7 +52,45 @@ def test_check_env_specs_staggered():
 
 @pytest.mark.parametrize("name", nfair_env.list_scenarios())
 def test_check_env_specs_every_scenario(name):
+    if nfair_env.parallel_env(scenario=name).timed:  # flows: the native envs (test_flows_*)
+        with pytest.raises(ValueError, match="NfairTorchRLEnv"):
+            make_torchrl_env(name, max_cycles=50, seed=0)
+        return
     check_env_specs(make_torchrl_env(name, max_cycles=50, seed=0))
+
+
+FLOW = dict(density=40.0, radius=25 * 1852.0, duration=200.0, warmup=0.0)
+
+
+def test_flows_native_env_slot_episodes():
+    """Slots as the agent axis: a slot is done on the step its flight ends (as the flight log
+    says), masked where no flight is shown, and the root is done at the episode's end."""
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv
+
+    env = NfairTorchRLEnv("flow", seed=2, **FLOW)
+    check_env_specs(env)
+    td = env.rollout(1000, straight_policy, break_when_any_done=True)  # bounded by the 200 s horizon
+    nxt = td["next"]
+    assert nxt["done"][-1].item() and not nxt["done"][:-1].any()
+    log = env.par_env.sim.flight_log.copies[0]
+    ends = int(nxt[GROUP, "done"].sum())
+    assert ends == int(np.count_nonzero(log.entered & np.isfinite(log.exit)))
+    mask = nxt[GROUP, "mask"]
+    assert not (mask & nxt[GROUP, "done"].squeeze(-1)).any()  # a done slot shows its ended flight
+    assert nxt[GROUP, "reward"].isfinite().all()
+    assert mask[-1].sum() == 0 and td[GROUP, "mask"].any()
+
+
+def test_flows_batched_env_copies_equal_single_envs():
+    from nfair_env.wrappers.torchrl import NfairTorchRLEnv, NfairTorchRLVectorEnv
+
+    check_env_specs(NfairTorchRLVectorEnv("flow", num_envs=2, seed=4, **FLOW))
+    venv = NfairTorchRLVectorEnv("flow", num_envs=2, seed=4, **FLOW)
+    out = venv.rollout(60, straight_policy, break_when_any_done=False)
+    for b in range(2):
+        single = NfairTorchRLEnv("flow", seed=4 + b, **FLOW).rollout(60, straight_policy, break_when_any_done=False)
+        for key in ("observation", "mask", "done", "reward"):
+            torch.testing.assert_close(out["next", GROUP, key][b], single["next", GROUP, key], rtol=0, atol=0)
 
 
 def test_keep_finished_agents_rejected():

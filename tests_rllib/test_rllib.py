@@ -133,3 +133,40 @@ def test_env_runner_samples_where_rllibs_own_wrapper_fails():
         runner.sample(num_timesteps=50, random_actions=True)
     chain = [err.value.__cause__, err.value.__context__]
     assert any(e is not None and "episode is over" in str(e) for e in chain), chain
+
+
+# ---------------------------------------------------------------- flows (timed traffic)
+def test_flows_agents_join_late_and_all_waits_for_the_episode_end():
+    """Flights are agents that join on the step they enter; the step between flights returns
+    empty dicts; ``__all__`` is the episode's end, not an empty sky."""
+    from early_finisher import ARRIVE, two_flights
+
+    env = NfairMultiAgentEnv({"scenario": two_flights(ARRIVE + 4)})
+    assert env.possible_agents == ["flight_0", "flight_1"]
+    obs, infos = env.reset(seed=0)
+    assert list(obs) == ["flight_0"] and infos["flight_0"] == {"flight": 0, "slot": 0}
+    for _ in range(ARRIVE):
+        obs, _, term, trunc, _ = env.step({a: np.zeros(3, np.float32) for a in env.live_agents})
+    assert term == {"flight_0": True, "__all__": False} and not trunc["__all__"] and env.live_agents == []
+    for _ in range(3):  # nobody flies, the episode goes on
+        obs, rew, term, trunc, _ = env.step({})
+        assert obs == {} and rew == {} and term == {"__all__": False} and trunc == {"__all__": False}
+    obs, _, term, _, infos = env.step({})
+    assert list(obs) == ["flight_1"] and infos["flight_1"]["entered"] and env.agents == ["flight_1"]
+    for _ in range(ARRIVE):
+        obs, _, term, trunc, _ = env.step({a: np.zeros(3, np.float32) for a in env.live_agents})
+    assert term == {"flight_1": True, "__all__": True} and not trunc["__all__"]
+
+
+def test_flows_shared_policy_ppo_trains_one_iteration(ray_local):
+    """One PPO iteration on a short flow (flights joining and leaving within RLlib's episodes)."""
+    cfg = {"scenario": "flow", "density": 40.0, "radius": 25 * 1852.0, "duration": 120.0, "warmup": 0.0}
+    algo = shared_policy_ppo_config(cfg, train_batch_size=300, minibatch_size=100, num_epochs=1).build_algo()
+    try:
+        result = algo.train()
+    finally:
+        algo.stop()
+    er = result["env_runners"]
+    steps = er["num_agent_steps_sampled"]
+    steps = sum(steps.values()) if isinstance(steps, dict) else steps
+    assert steps >= 300 and np.isfinite(er["episode_return_mean"])

@@ -348,7 +348,8 @@ class NfairTorchRLVectorEnv(EnvBase):
         t, dev = torch.as_tensor, self.device
         term, trunc, over = self._term, self._trunc, self._over[:, None]
         b, n = term.shape
-        group = TensorDict({"observation": t(obs.astype(np.float32), device=dev), "mask": t(self._mask.copy(), device=dev),
+        group = TensorDict({"observation": t(obs.astype(np.float32), device=dev),
+                            "mask": t(self._mask.copy(), device=dev),
                             "done": t((term | trunc)[..., None].copy(), device=dev),
                             "terminated": t(term[..., None].copy(), device=dev),
                             "truncated": t(trunc[..., None].copy(), device=dev)}, batch_size=(b, n), device=dev)
