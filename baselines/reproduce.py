@@ -28,7 +28,9 @@ SEGMENT_MIN = 50.0
 
 CLAIMS: dict[str, str] = {
     "arrive": "All aircraft reach their goals with the desired heading and without collision.",
-    "speed": "All aircraft keep |u| = u_d, except aircraft 2, which uses a higher speed only while avoiding aircraft 3.",
+    "speed": (
+        "All aircraft keep |u| = u_d, except aircraft 2, which uses a higher speed only while avoiding aircraft 3."
+    ),
     "level": "Aircraft fly mostly level (w = 0).",
     "slope0": "Aircraft approach their destinations while their slope tends to 0.",
     "angle": "The climb/descent angle always stays within [-20 deg, 15 deg].",
@@ -59,7 +61,10 @@ def run_paper5(law: str, max_steps: int = 10000):
 
 
 def _segments(mask_values: np.ndarray, t: np.ndarray, min_len: float) -> list[tuple[int, float]]:
-    """Run-length segments (value, duration) of an int sequence, dropping runs shorter than min_len and merging equal neighbours."""
+    """Run-length segments (value, duration) of an int sequence.
+
+    Runs shorter than min_len are dropped and equal neighbours merged.
+    """
     if mask_values.size == 0:
         return []
     change = np.flatnonzero(np.diff(mask_values)) + 1
@@ -157,12 +162,14 @@ def measure_claims(env, policy) -> list[dict[str, Any]]:
     segs = _segments(sgn, t1[sel], SEGMENT_MIN)
     pattern = [v for v, _ in segs]
     holds = _contains_subsequence(pattern, [1, 0, -1])
-    add("ac1", holds, {"segments": [{"phase": {1: "climb", 0: "level", -1: "descent"}[v], "duration": round(d, 1)} for v, d in segs]})
+    phases = {1: "climb", 0: "level", -1: "descent"}
+    add("ac1", holds, {"segments": [{"phase": phases[v], "duration": round(d, 1)} for v, d in segs]})
 
     # 6. aircraft 5 saturated descent at constant w
     i = 4
     sel = fly[:, i]
-    sat = sel & (np.abs(alpha[:, i] - np.degrees(sc.limits.descent_limit[i])) < 1e-6) & (np.abs(np.abs(u1[:, i]) - ud[i]) <= SPEED_RTOL * ud[i])
+    at_limit = np.abs(alpha[:, i] - np.degrees(sc.limits.descent_limit[i])) < 1e-6
+    sat = sel & at_limit & (np.abs(np.abs(u1[:, i]) - ud[i]) <= SPEED_RTOL * ud[i])
     run = _longest_run(sat)
     w_sat = w1[sat, i]
     add("ac5", run >= 100 and (w_sat.size == 0 or np.ptp(w_sat) <= 1e-9 * max(1e-300, abs(w_sat).max())), {

@@ -29,20 +29,27 @@ def _rollout(make_env: Callable, seed: int, max_steps: int) -> dict[str, list]:
 
 
 def check_determinism(make_env: Callable, seed: int = 0, max_steps: int = 300) -> None:
-    """Same seed and same actions give identical trajectories, observations and rewards for a whole episode (up to ``max_steps``)."""
+    """Same seed and same actions give identical trajectories, observations and rewards.
+
+    Checked for a whole episode (up to ``max_steps``).
+    """
     a, b = _rollout(make_env, seed, max_steps), _rollout(make_env, seed, max_steps)
     assert len(a["pos"]) == len(b["pos"]), "episodes of the same seed have different lengths"
     for t, (pa, pb) in enumerate(zip(a["pos"], b["pos"])):
         assert np.array_equal(pa, pb), f"positions differ at step {t} for the same seed"
         assert a["agents"][t] == b["agents"][t], f"live agents differ at step {t}"
     for t, (oa, ob) in enumerate(zip(a["obs"], b["obs"])):
-        assert oa.keys() == ob.keys() and all(np.array_equal(oa[k], ob[k]) for k in oa), f"observations differ at step {t}"
+        same = oa.keys() == ob.keys() and all(np.array_equal(oa[k], ob[k]) for k in oa)
+        assert same, f"observations differ at step {t}"
     for t, (ra, rb) in enumerate(zip(a["rew"], b["rew"])):
         assert ra == rb, f"rewards differ at step {t}"
 
 
 def check_spaces_and_limits(make_env: Callable, seed: int = 0, max_steps: int = 300) -> None:
-    """Observations finite, float32 and inside their space; the limits hold at every step for random (and extreme) actions."""
+    """Observations finite, float32 and inside their space.
+
+    The limits hold at every step for random (and extreme) actions.
+    """
     env = make_env()
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed + 1)

@@ -194,7 +194,9 @@ def limit_mask(phys: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return (phys < lo) | (phys > hi)
 
 
-def limit_violations(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits: AircraftLimits, rtol: float = 1e-9) -> np.ndarray:
+def limit_violations(
+    u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits: AircraftLimits, rtol: float = 1e-9
+) -> np.ndarray:
     """(..., N) bool: controls outside the limits (speed, flight-path angle atan(w/|u|), turn rate).
 
     The one limit test (:func:`limit_tables`, :func:`limit_mask`); the simulator runs it on the

@@ -124,7 +124,8 @@ class NfairParallelEnv(ParallelEnv):
         try:
             return self._index[agent]
         except KeyError:
-            raise ValueError(f"unknown agent {agent!r}; agents are aircraft_0 ... aircraft_{len(self._index) - 1}") from None
+            last = len(self._index) - 1
+            raise ValueError(f"unknown agent {agent!r}; agents are aircraft_0 ... aircraft_{last}") from None
 
     # ------------------------------------------------------------------ state
     @property
@@ -213,7 +214,8 @@ class NfairParallelEnv(ParallelEnv):
             stacked = np.asarray(rows, dtype=np.float64).reshape(len(live), 3)
         if np.count_nonzero(np.isfinite(stacked)) != stacked.size:
             bad = next(a for a, r in zip(live, stacked) if not np.isfinite(r).all())
-            raise InputError(f"action of {bad}", f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
+            msg = f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}"
+            raise InputError(f"action of {bad}", msg)
         if len(idx) == self.n_slots:
             arr[0] = stacked
         else:
@@ -246,7 +248,8 @@ class NfairParallelEnv(ParallelEnv):
         infos: dict[int, dict] = {}
         ended = np.flatnonzero(out.outcome[0])
         for i in ended.tolist():  # only the slots that end this step
-            infos[i] = {"outcome": OUTCOME_NAMES[int(out.outcome[0, i])], "reward_terms": self.sim.reward_breakdown(0, i)}
+            outcome = OUTCOME_NAMES[int(out.outcome[0, i])]
+            infos[i] = {"outcome": outcome, "reward_terms": self.sim.reward_breakdown(0, i)}
         if 0 in out.episode_metrics:
             em = out.episode_metrics[0].to_dict()
             for i in ended.tolist():

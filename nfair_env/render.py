@@ -145,8 +145,8 @@ def los_flags(pos: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray, active: np.
     for a in range(0, m, rows):  # bounded: ceil(m / rows) chunks
         b = min(m, a + rows)
         d = p[None, :, :] - p[a:b, None, :]
-        los = in_los(normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2],
-                                           pair_zone(sh[a:b, None], sh[None, :]), pair_zone(sv[a:b, None], sv[None, :])))
+        zone_h, zone_v = pair_zone(sh[a:b, None], sh[None, :]), pair_zone(sv[a:b, None], sv[None, :])
+        los = in_los(normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], zone_h, zone_v))
         los &= np.arange(a, b)[:, None] < np.arange(m)[None, :]  # i < j, each pair once
         pairs += int(np.count_nonzero(los))
         flags[act[a:b]] |= los.any(axis=1)

@@ -234,7 +234,8 @@ def require_array(
         try:
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError, OverflowError):
-            raise InputError(name, f"{name} must be {allowed} (ragged or nested lists are not), got {describe(value)}") from None
+            msg = f"{name} must be {allowed} (ragged or nested lists are not), got {describe(value)}"
+            raise InputError(name, msg) from None
     if broadcast and (arr.ndim == 0 or (len(shape) > 1 and arr.shape == shape[1:])):
         arr = np.broadcast_to(arr, shape)
     if arr.shape != tuple(shape):
@@ -243,7 +244,8 @@ def require_array(
     finite = np.isfinite(out)
     if not finite.all():
         k = int(np.flatnonzero(~finite.ravel())[0])
-        raise InputError(name, f"{name} must be finite (no NaN or inf), got {float(out.ravel()[k])!r} at flat index {k}")
+        msg = f"{name} must be finite (no NaN or inf), got {float(out.ravel()[k])!r} at flat index {k}"
+        raise InputError(name, msg)
     checks = []
     if max_magnitude is not None:
         checks.append((np.abs(out) > max_magnitude, f"magnitude <= {max_magnitude:g}"))

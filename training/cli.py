@@ -1,6 +1,7 @@
 """The ``nfair`` command line.
 
-    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
+    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip
+        --scenario NAME [--n-aircraft N]
                    --episodes E --seed S --out DIR
     nfair reproduce paper --out DIR
     nfair train --algo ppo|sac [--residual] --scenario NAME --timesteps T --seed S --out DIR [--resume]
@@ -133,7 +134,9 @@ def cmd_export_bluesky(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
+    p = argparse.ArgumentParser(
+        prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring"
+    )
     p.add_argument("--debug", action="store_true", help="show tracebacks for user errors too")
     sub = p.add_subparsers(dest="command", required=True)
     common = argparse.ArgumentParser(add_help=False)
@@ -143,9 +146,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser = lambda *a, **k: _add(*a, parents=[common], **k)  # every subcommand takes --debug
 
     e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
-    e.add_argument("--policy", required=True, help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip")
-    e.add_argument("--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)")
-    e.add_argument("--suite", default=None, help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)")
+    e.add_argument(
+        "--policy", required=True,
+        help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip",
+    )
+    e.add_argument(
+        "--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)"
+    )
+    e.add_argument(
+        "--suite", default=None,
+        help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)",
+    )
     e.add_argument("--max-episodes", type=int_at_least(1), default=None,
                    help="with --suite: at most this many seeds per entry")
     e.add_argument("--n-aircraft", type=int_at_least(1), default=None, help="for circle/random families")
@@ -196,10 +207,15 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("scenario", help="registered scenario name (ATC units) or a scenario .json file")
     b.add_argument("--seed", type=int, default=0, help="the env's reset seed (the same traffic as nfair evaluate's)")
     b.add_argument("--n-aircraft", type=int, default=None, help="for circle/random families")
-    b.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"fleet": {"A320": 2, "E190": 1}}\'')
+    b.add_argument(
+        "--scenario-options", default=None,
+        help='extra family options as JSON, e.g. \'{"fleet": {"A320": 2, "E190": 1}}\'',
+    )
     b.add_argument("--ref-lat", type=float, default=52.0, help="latitude of nfair's origin, deg (default 52.0)")
     b.add_argument("--ref-lon", type=float, default=4.0, help="longitude of nfair's origin, deg (default 4.0)")
-    b.add_argument("--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)")
+    b.add_argument(
+        "--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)"
+    )
     b.add_argument("--area", action="store_true",
                    help="also write AREA NFAIRWS (BlueSky deletes leavers; crashes BlueSky 1.1.1 at its first step)")
     b.add_argument("--out", required=True, help="the .scn file to write")
@@ -245,7 +261,10 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 2
     if getattr(args, "_import_error", None):
-        raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 'nfair-env[train]' ({args._import_error})")
+        raise SystemExit(
+            "nfair train needs the training extras: pip install torch==2.13.0 'nfair-env[train]' "
+            f"({args._import_error})"
+        )
     try:
         _check_out(args)
         return int(args.func(args) or 0)

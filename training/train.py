@@ -739,7 +739,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentPar
     parser.add_argument("--residual", action="store_true", help="learn a residual on top of the NF controller")
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
                         help=f"scenario name or JSON path (default {DEFAULT_SCENARIO})")
-    parser.add_argument("--timesteps", type=int_at_least(1), default=200_000, help="total aircraft-steps (default 200000)")
+    parser.add_argument(
+        "--timesteps", type=int_at_least(1), default=200_000, help="total aircraft-steps (default 200000)"
+    )
     parser.add_argument("--seed", type=int_at_least(0, MAX_SEED), default=0, help="random seed (default 0)")
     parser.add_argument("--out", required=True, help="run directory")
     parser.add_argument("--resume", action="store_true", help="continue from the latest checkpoint in --out")

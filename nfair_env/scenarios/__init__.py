@@ -61,7 +61,8 @@ def make_scenario(spec: str | os.PathLike | Scenario, rng: np.random.Generator, 
         try:  # options the factory's signature cannot take: an InputError, not a TypeError
             inspect.signature(factory).bind(rng, **kwargs)
         except TypeError as exc:
-            raise InputError("scenario_options", f"scenario {str(spec)!r}: bad options {sorted(kwargs)} ({exc})") from None
+            msg = f"scenario {str(spec)!r}: bad options {sorted(kwargs)} ({exc})"
+            raise InputError("scenario_options", msg) from None
         return factory(rng, **kwargs)
     if isinstance(spec, (str, os.PathLike)) and (str(spec).endswith(".json") or Path(spec).is_file()):
         if kwargs:

@@ -323,7 +323,8 @@ class Scenario:
                                       f"got {getattr(self, key)!r}")
         crawl = lim.u_desired * dt
         _first_bad("limits.u_desired", crawl < tiny, lim.u_desired,
-                   f"such that u_desired * dt >= {MIN_LENGTH_FRACTION:g} x the workspace radius ({tiny:g}; dt = {dt:g})")
+                   f"such that u_desired * dt >= {MIN_LENGTH_FRACTION:g} x the workspace radius "
+                   f"({tiny:g}; dt = {dt:g})")
         if self.lookahead < dt:
             raise InputError("lookahead", f"lookahead must be >= dt ({dt:g}), got {self.lookahead!r}")
         _first_bad("sep_h", self.sep_h > 2 * L, self.sep_h, f"<= the workspace diameter {2 * L:g}")

@@ -421,7 +421,7 @@ def from_bluesky(
         if t > 0:
             raise err(lineno, cmd, f"at t = {t:g} s: nfair scenarios start all traffic at t = 0")
 
-        def acidx(tok_: str) -> int:
+        def acidx(tok_: str, lineno: int = lineno, cmd: str = cmd) -> int:
             k = index.get(tok_.upper())
             if k is None:
                 raise err(lineno, cmd, f"unknown aircraft {tok_!r} (not created by a CRE above)")
@@ -557,7 +557,8 @@ def from_bluesky(
         rmax = float(np.max(np.hypot(np.r_[x, gx], np.r_[y, gy])))
         z_all = np.r_[alt_m, galt]
         workspace = Workspace("cylinder", (0.0, 0.0, 0.0), rmax + 10 * NM,
-                              min(ATC_Z_MIN, float(z_all.min()) - 1000 * FT), max(ATC_Z_MAX, float(z_all.max()) + 1000 * FT))
+                              min(ATC_Z_MIN, float(z_all.min()) - 1000 * FT),
+                              max(ATC_Z_MAX, float(z_all.max()) + 1000 * FT))
     route_len = np.hypot(gx - x, gy - y)
     opts: dict[str, Any] = dict(sep_h=sep_h, sep_v=sep_v)
     if dtlook is not None:

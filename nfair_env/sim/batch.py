@@ -256,7 +256,9 @@ class Simulator:
             self.scenarios.max_steps[:] = int(max_steps)
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | Sequence[int] | None = None, copies: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
+    def reset(
+        self, seed: int | Sequence[int] | None = None, copies: Sequence[int] | np.ndarray | None = None
+    ) -> np.ndarray:
         """Start new episodes in ``copies`` (default: all) and return the observations of all copies.
 
         Args:
@@ -370,7 +372,8 @@ class Simulator:
         rel = self._rel
         self._rel = None
         return build_observations(
-            tr.pos, tr.heading, None if self.dense else tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, self._static_own,
+            tr.pos, tr.heading, None if self.dense else tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active,
+            self._static_own,
             sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
             self.config.n_neighbours, float(self.config.obs_clip), geometry=rel,
             pair_sh=self._pair_sh if self.dense else None, pair_sv=self._pair_sv if self.dense else None,

@@ -139,7 +139,9 @@ def shared_policy_ppo_config(
         .multi_agent(policies={SHARED_POLICY}, policy_mapping_fn=lambda agent_id, episode, **kw: SHARED_POLICY)
         .rl_module(
             rl_module_spec=MultiRLModuleSpec(
-                rl_module_specs={SHARED_POLICY: RLModuleSpec(model_config=DefaultModelConfig(fcnet_hiddens=list(hidden)))}
+                rl_module_specs={
+                    SHARED_POLICY: RLModuleSpec(model_config=DefaultModelConfig(fcnet_hiddens=list(hidden)))
+                }
             )
         )
         .training(train_batch_size_per_learner=train_batch_size, minibatch_size=minibatch_size,
