@@ -7,7 +7,29 @@ from typing import TYPE_CHECKING, Protocol, runtime_checkable
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from nfair_env.config import EnvConfig
+    from nfair_env.scenarios.base import Scenario
+    from nfair_env.state import TrafficState
+
+
+class EnvView(Protocol):
+    """What a policy's single-env path reads of an env: the PettingZoo env
+    (:class:`nfair_env.env.NfairParallelEnv`) satisfies it. Baselines name this protocol, never
+    the env class, so they do not depend on the PettingZoo view (an import contract checks it).
+    """
+
+    agents: list[str]
+
+    @property
+    def scenario(self) -> Scenario: ...
+
+    @property
+    def traffic(self) -> TrafficState: ...
+
+    @property
+    def config(self) -> EnvConfig: ...
+
+    def agent_index(self, agent: str) -> int: ...
 
 
 @runtime_checkable
@@ -22,11 +44,11 @@ class Policy(Protocol):
 
     name: str
 
-    def reset(self, env: "NfairParallelEnv") -> None: ...
+    def reset(self, env: "EnvView") -> None: ...
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]: ...
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]: ...
 
 
-def actions_dict(env: "NfairParallelEnv", actions: np.ndarray) -> dict[str, np.ndarray]:
+def actions_dict(env: "EnvView", actions: np.ndarray) -> dict[str, np.ndarray]:
     """(N_slots, 3) actions for all slots -> ``{agent: action}`` for the live agents."""
     return {a: actions[env.agent_index(a)] for a in env.agents}

@@ -19,7 +19,7 @@ from nfair_env.state import TrafficState
 from .base import actions_dict
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from .base import EnvView
 
 
 class DirectPolicy:
@@ -51,7 +51,7 @@ class DirectPolicy:
             raise ValueError(f"align_radius must be None or a finite number > 0, got {align_radius!r}")
         self.align_radius = align_radius
 
-    def reset(self, env: "NfairParallelEnv") -> None:
+    def reset(self, env: "EnvView") -> None:
         """Nothing to prepare (stateless)."""
 
     def controls(self, traffic: Traffic | TrafficState, scenario: ScenarioBatch | Scenario,
@@ -81,7 +81,7 @@ class DirectPolicy:
         out[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return out
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents."""
         traffic = env.traffic
         substeps = int(getattr(getattr(env, "config", None), "substeps", 1) or 1)

@@ -57,7 +57,7 @@ from .base import actions_dict
 from .direct import direct_guidance
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from .base import EnvView
 
 __all__ = [
     "MVPResolution",
@@ -753,20 +753,20 @@ class MVPPolicy:
         return reso
 
     # ------------------------------------------------------------------ single env
-    def reset(self, env: "NfairParallelEnv") -> None:
+    def reset(self, env: "EnvView") -> None:
         """Forget all memory; prepare the B = 1 batch of ``env``'s scenario."""
         self.reset_memory()
         self._env_steps = 0
         self._bind(env)
 
-    def _bind(self, env: "NfairParallelEnv") -> None:
+    def _bind(self, env: "EnvView") -> None:
         cfg = getattr(env, "config", None)
         self._env_batch = ScenarioBatch.from_scenarios([env.scenario],
                                                        sensing_radius=getattr(cfg, "sensing_radius", None))
         self._env_scenario = env.scenario
         self._step_time = env.scenario.dt * int(getattr(cfg, "substeps", 1) or 1)
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents of the single PettingZoo env (B = 1)."""
         if self._env_scenario is not env.scenario:
             self.reset(env)

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any
 
-from .config import EnvConfig
+from .config import EnvConfig, split_kwargs
 from .env import NfairParallelEnv
 from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario
 from .sim import Simulator
@@ -44,20 +44,6 @@ def parallel_env(
     if config is not None and cfg_kw:
         raise ValueError(f"give either config or its fields {sorted(cfg_kw)}, not both")
     return NfairParallelEnv(scenario, config or EnvConfig(**cfg_kw), render_mode, scenario_options=kwargs)
-
-
-def split_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split keyword arguments into EnvConfig fields and scenario options.
-
-    ``max_cycles`` (PettingZoo's name for the step limit) becomes ``max_steps``.
-    """
-    kwargs = dict(kwargs)
-    if "max_cycles" in kwargs:
-        if "max_steps" in kwargs:
-            raise ValueError("give either max_cycles or max_steps (the same limit), not both")
-        kwargs["max_steps"] = kwargs.pop("max_cycles")
-    cfg = {k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS}
-    return cfg, {k: v for k, v in kwargs.items() if k not in _CONFIG_FIELDS}
 
 
 def vector_env(

@@ -5,7 +5,7 @@ Every invalid value raises ``ValueError`` naming the field and the allowed range
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
 from .surveillance import SurveillanceConfig, make_surveillance
@@ -108,3 +108,22 @@ class EnvConfig:
     def weights(self) -> dict[str, float]:
         """All reward weights: the defaults updated with ``reward_weights``."""
         return {**DEFAULT_REWARD_WEIGHTS, **{k: float(v) for k, v in self.reward_weights.items()}}
+
+
+def _config_fields() -> set[str]:
+    return {f.name for f in fields(EnvConfig)}
+
+
+def split_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Split keyword arguments into EnvConfig fields and scenario options.
+
+    ``max_cycles`` (PettingZoo's name for the step limit) becomes ``max_steps``.
+    """
+    kwargs = dict(kwargs)
+    if "max_cycles" in kwargs:
+        if "max_steps" in kwargs:
+            raise ValueError("give either max_cycles or max_steps (the same limit), not both")
+        kwargs["max_steps"] = kwargs.pop("max_cycles")
+    names = _config_fields()
+    cfg = {k: v for k, v in kwargs.items() if k in names}
+    return cfg, {k: v for k, v in kwargs.items() if k not in names}

@@ -149,15 +149,15 @@ class NfairVecEnv(VecEnv):
         seed: int | None = None,
         decision_every: int = 1,
     ) -> None:
-        import nfair_env
+        from nfair_env.config import EnvConfig, split_kwargs
         from nfair_env.validation import require_int
 
         if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
             raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
         self.decision_every = require_int("decision_every", decision_every, min_value=1, max_value=10_000)
         self.env_kwargs = dict(env_kwargs or {})
-        cfg_kw, options = nfair_env.split_kwargs(self.env_kwargs)
-        self.sim = Simulator(scenario, int(n_envs), nfair_env.EnvConfig(**cfg_kw), options, autoreset_mode="disabled")
+        cfg_kw, options = split_kwargs(self.env_kwargs)
+        self.sim = Simulator(scenario, int(n_envs), EnvConfig(**cfg_kw), options, autoreset_mode="disabled")
         self.n_copies = self.sim.num_envs
         self.n_aircraft = self.sim.n_aircraft
         self.envs = [CopyView(self.sim, k) for k in range(self.n_copies)]

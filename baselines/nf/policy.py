@@ -23,7 +23,7 @@ from .law import NFControls, nf_controls
 from .options import NFOptions, NFParams
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from ..base import EnvView
 
 
 @dataclass
@@ -248,7 +248,7 @@ class NFPolicy:
         """The :class:`NFFrame` of copy 0 (the env's scenario for the single-env API)."""
         return None if self.frames is None else self.frames.frames[0]
 
-    def reset(self, env: "NfairParallelEnv") -> None:
+    def reset(self, env: "EnvView") -> None:
         """Build the frame from ``env.scenario`` and clear the statistics.
 
         The sensing radius is the env's (``env.config.sensing_radius`` if set, else the
@@ -375,7 +375,7 @@ class NFPolicy:
             return self._last
         return self._last.take(np.flatnonzero(self._last_act.reshape(-1)))
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents (actions through the env's action map)."""
         traffic = env.traffic
         scenario = env.scenario
