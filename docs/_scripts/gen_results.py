@@ -118,8 +118,10 @@ def pivot_tables(root: Path) -> str:
         eff.append(f"| {label} | " + " | ".join(e_cells) + " |\n")
         safety.append(f"| {label} | " + " | ".join(s_cells) + " |\n")
     return (
-        "Path efficiency / system path efficiency (means; episodes in brackets):\n\n" + "".join(eff)
-        + "\nLoS events / collisions per episode / arrival rate:\n\n" + "".join(safety)
+        "Path efficiency / system path efficiency (means; episodes in brackets):\n\n"
+        + "".join(eff)
+        + "\nLoS events / collisions per episode / arrival rate:\n\n"
+        + "".join(safety)
     )
 
 
