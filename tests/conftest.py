@@ -14,9 +14,63 @@ import pytest
 
 import nfair_env
 
-#: Tests of more than about 2 s (measured with ``pytest --durations=0`` on the 2-core machine), by
-#: node id without parameters: every parametrisation of a listed test is slow.
-SLOW: frozenset[str] = frozenset()
+#: The test functions that took most of the suite's time (all their parametrisations together; measured
+#: with ``pytest --durations=0`` on the 2-core machine), by node id without parameters. Together they are
+#: about 90% of the full suite's time; every parametrisation of a listed test is slow.
+SLOW: frozenset[str] = frozenset(
+    {
+        "tests/test_aircraft.py::test_derived_limits_match_openap",
+        "tests/test_bad_inputs.py::test_huge_circle_fails_fast",
+        "tests/test_cli.py::test_evaluate_and_scoreboard",
+        "tests/test_crash_safety.py::test_kill_after_zip_before_sidecar",
+        "tests/test_crash_safety.py::test_kill_before_zip_rename_leaves_no_checkpoint",
+        "tests/test_crash_safety.py::test_kill_between_final_model_and_sidecar_then_evaluate_and_select",
+        "tests/test_crash_safety.py::test_sac_kill_between_replay_buffer_and_checkpoint",
+        "tests/test_crash_safety.py::test_sigterm_saves_like_ctrl_c_and_counts_only_trained_steps",
+        "tests/test_dynamics.py::test_arc_matches_fine_euler",
+        "tests/test_env.py::test_check_env_every_scenario",
+        "tests/test_env.py::test_check_env_with_substeps_and_no_neighbours",
+        "tests/test_env.py::test_limits_hold_for_thousands_of_random_steps",
+        "tests/test_env_ecosystem.py::test_pettingzoo_render_test",
+        "tests/test_env_ecosystem.py::test_pettingzoo_test_set",
+        "tests/test_evaluate.py::test_batch_of_one_copy_is_bit_identical_for_mvp",
+        "tests/test_evaluate.py::test_batched_direct_is_bit_identical_to_sequential",
+        "tests/test_evaluate.py::test_batched_mvp_matches_sequential",
+        "tests/test_evaluate.py::test_batched_registry_policies_are_bit_identical",
+        "tests/test_evaluate.py::test_evaluate_scenario_path_batched",
+        "tests/test_evaluate.py::test_suite_results_format_and_loaders",
+        "tests/test_hypothesis.py::test_random_documents_valid_or_a_field_error",
+        "tests/test_mvp.py::test_evaluate_encounters_and_atc5",
+        "tests/test_nf_aircraft.py::test_seed_10002_aircraft_0_arrives",
+        "tests/test_nf_batched.py::test_batched_nf_equals_single_along_a_trajectory",
+        "tests/test_nf_batched.py::test_batched_nf_on_the_vector_env_equals_single_envs",
+        "tests/test_nf_controller.py::test_head_on_same_altitude_separate_and_arrive",
+        "tests/test_nf_controller.py::test_paper5_converges_without_collision",
+        "tests/test_nf_controller.py::test_vertical_conflict_resolved_and_slopes_limited",
+        "tests/test_render.py::test_frame_after_reset_and_other_scenarios",
+        "tests/test_render.py::test_frame_cache_is_per_env_and_weak",
+        "tests/test_render.py::test_loss_of_separation_is_highlighted_red",
+        "tests/test_render.py::test_plot_episode_into_directory_with_finished_aircraft",
+        "tests/test_render.py::test_plot_episode_writes_three_pngs",
+        "tests/test_render.py::test_plotted_paths_cover_the_flown_distance",
+        "tests/test_reproduce.py::test_claims_that_hold_for_both_laws",
+        "tests/test_schedule.py::test_schedule_spaces_and_features_are_bounded",
+        "tests/test_scoreboard.py::test_make_scoreboard_script_is_rerunnable",
+        "tests/test_sim.py::test_copy_b_equals_single_env",
+        "tests/test_surveillance.py::test_perfect_is_bit_identical_to_before",
+        "tests/test_surveillance.py::test_picture_invariants",
+        "tests/test_surveillance.py::test_single_env_path_reads_the_picture_like_the_batch",
+        "tests/test_torchrl.py::test_batched_env_specs_partial_resets_and_copies_equal_single_envs",
+        "tests/test_torchrl.py::test_native_env_specs_and_same_data_as_the_wrapper",
+        "tests/test_torchrl.py::test_random_policy_rollout_has_finite_data",
+        "tests/test_torchrl.py::test_staggered_arrivals_rollout_350_steps",
+        "tests/test_torchrl.py::test_torchrl_ppo_example_runs",
+        "tests/test_training.py::test_cli_helpers",
+        "tests/test_training.py::test_select_best_checkpoint",
+        "tests/test_training.py::test_select_from_the_runs_own_evaluation_log",
+        "tests/test_training.py::test_train_save_load_evaluate",
+    }
+)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
