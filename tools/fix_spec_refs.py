@@ -44,6 +44,10 @@ PY_RULES: list[tuple[str, str]] = [
         "Implements docs/design/nf.md §2 and §3:",
     ),
     (r"NF_SPEC's u_max guard", "the u_max guard of docs/design/nf.md §4.7"),
+    (
+        r"real encounters are never exact\. NF_SPEC's own head-on test uses 1%\.",
+        "real encounters are never exact.\n#: The prototype's own head-on test (docs/design/nf.md §9) uses 1%.",
+    ),
     (r"NF_SPEC's own head-on test", "the prototype's own head-on test (docs/design/nf.md §9)"),
     (
         r"goal coordinates are NF_SPEC's reconstruction",
