@@ -2,7 +2,7 @@
 
 >>> from baselines import NFPolicy, NFOptions, DirectPolicy
 >>> nf = NFPolicy()                                   # the paper's law as written
->>> nf_fwd = NFPolicy(NFOptions(law="forward"))       # NF_SPEC §9.1 forward-flight variant
+>>> nf_fwd = NFPolicy(NFOptions(law="forward"))       # docs/design/nf.md §9.1 forward-flight variant
 >>> nf_ac = NFPolicy(NFOptions(law="aircraft"))       # the faithful law + the turn-to-descend rule
 """
 

@@ -1,12 +1,12 @@
 """Reproduction of the seed paper's section VI on ``paper5``, with a claims table.
 
 ``reproduce_paper(out_dir)`` runs ``paper5`` with the paper's parameters under the NF law as
-written ("faithful") and under NF_SPEC §9.1's forward-flight variant ("forward"), writes
+written ("faithful") and under docs/design/nf.md §9.1's forward-flight variant ("forward"), writes
 figures like the paper's 5-7 per law, and measures each of the paper's remarks from the
 trajectories. ``out_dir/claims.json`` holds the table: one row per (claim, law) with the
 claim's text, whether it holds in our run, and the measured evidence.
 
-Arrival is judged with NF_SPEC §9's convergence criterion: within 2e-3 of the goal and
+Arrival is judged with docs/design/nf.md §9's convergence criterion: within 2e-3 of the goal and
 heading within 5 deg (stricter than the env's default target sphere c = 0.01).
 """
 
@@ -250,7 +250,7 @@ def reproduce_paper(out_dir: str | Path, max_steps: int = 10000, laws: tuple[str
             "policy_stats": policy.stats.as_dict(),
         }
     write_json_atomic(out / "claims.json", {
-        "scenario": "paper5 (NF_SPEC §8 reconstruction)",
+        "scenario": "paper5 (docs/design/nf.md §8 reconstruction)",
         "arrival_criterion": {"radius": ARRIVAL_RADIUS, "heading_tol_deg": math.degrees(ARRIVAL_HEADING_TOL)},
         "runs": runs,
         "claims": rows,

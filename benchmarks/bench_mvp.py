@@ -2,7 +2,7 @@
 
 Traffic: nfair's ``random_atc`` scenarios (ATC units, random tracks, FL280-FL320, 30% changing
 level) at its default density of 10 aircraft per 10,000 NM^2, and at 111 (1000 aircraft in
-300 x 300 NM, the density of ``bench_conflicts.py`` and of PEERS.md's BlueSky timings); N
+300 x 300 NM, the density of ``bench_conflicts.py`` and of the BlueSky timings of docs/design/peers.md); N
 aircraft in one copy, and B = 1024 copies of 5.
 The policy is first flown for ``--warm`` steps from the scenario's start (model (1) integrated
 with its own controls) so that it has conflicts and pairs under resolution, then timed on
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default="horizontal", choices=["horizontal", "3d"])
     args = ap.parse_args(argv)
     # (B, N, density in aircraft per 10,000 NM^2): random_atc's default 10, and 111 = 1000 aircraft
-    # in 300 x 300 NM, the density of bench_conflicts.py and of PEERS.md's BlueSky detection timings
+    # in 300 x 300 NM, the density of bench_conflicts.py and of the BlueSky detection timings of docs/design/peers.md
     rows = [(1, 5, 10.0), (1, 100, 10.0), (1, 1000, 10.0), (1, 1000, 111.0), (1024, 5, 10.0)]
     print(f"MVP ({args.method}), random_atc traffic after {args.warm} policy steps, median ms per call\n")
     print("| B x N | density | resolve ms | MVPPolicy.controls ms | conflict pairs | under resolution "

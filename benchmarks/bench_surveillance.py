@@ -4,7 +4,7 @@ Rows: B = 1024 copies x N = 5 aircraft and B = 1 x N = 1000 (random_atc, substep
 autoreset "next_step", random actions drawn beforehand, as ``bench_vector.py``), each under
 the presets ``perfect`` (no model: the truth), ``adsb`` and ``degraded``. Columns: the
 simulator's agent-steps/s, ms per batched step, and the model's overhead over ``perfect``
-(ms per step and %). The simulator target (ARCHITECTURE §6) is 1M agent-steps/s at
+(ms per step and %). The simulator target (docs/design/architecture.md §6) is 1M agent-steps/s at
 1024 x 5. Best of ``repeats`` runs, the presets interleaved. The CPU columns (this process's
 CPU time, ``time.process_time``) leave out the time the process waited for a core, so on a
 loaded machine they are the steadier measure of the model's cost.

@@ -1,4 +1,4 @@
-"""Sanity check of the flow metrics against the kinetic-gas expectation (PEERS.md).
+"""Sanity check of the flow metrics against the kinetic-gas expectation (docs/design/peers.md).
 
 With no resolution, every flight on one level at one speed V, on isotropic random tracks at
 density rho, new pair LoS events per flight hour (each pair counted once) are

@@ -192,7 +192,7 @@ def test_isotropic_lines_hold_the_density():
 @pytest.mark.slow
 def test_kinetic_gas_rate_of_los_without_resolution():
     """One level, one speed, isotropic tracks, no resolution: new pair LoS per flight hour =
-    rho S 4 V / pi at the achieved density (PEERS.md: 2.85 at 10 per 10,000 NM^2, 5 NM, 447 kt)."""
+    rho S 4 V / pi at the achieved density (docs/design/peers.md: 2.85 at 10 per 10,000 NM^2, 5 NM, 447 kt)."""
     opts = dict(density=20, duration=2400, warmup=300, flight_levels=[300], radius=80 * NM)
     sim = Simulator("flow", 4, scenario_options=opts, autoreset_mode="disabled")
     sim.reset(seed=[21, 22, 23, 24])

@@ -154,7 +154,7 @@ def test_flight_path_angle_within_limits_random_states():
             r = _controls(pos, hd, vel, goals, gh, opt)
             _fpa_check(r)
             assert np.all(np.abs(r.u) <= 4 * UD * (1 + 1e-12))
-            # the law's own promise when no guard is active (NF_SPEC §4.7)
+            # the law's own promise when no guard is active (docs/design/nf.md §4.7)
             free = ~r.u_capped & ~r.collided
             if opt.law == "faithful":
                 assert np.all(r.phi_dot_estimate[free] <= -r.U[free] * opt.epsilon * (1 - 1e-9) + 1e-15)
@@ -235,7 +235,7 @@ def test_paper5_converges_without_collision(law):
     opt = NFOptions(law=law, omega_max=0.05 if law == "faithful" else None)
     t, min_d, _, _ = _closed_loop(start, goal, opt, max_steps=6000, check=_fpa_check)
     assert t is not None and 3700 < t < 4500  # aircraft 4's climb alone takes ~3730
-    assert 0.10 < min_d < 0.14  # NF_SPEC §9: surface gap 0.06-0.076 (+ r_i + r_j = 0.05)
+    assert 0.10 < min_d < 0.14  # docs/design/nf.md §9: surface gap 0.06-0.076 (+ r_i + r_j = 0.05)
 
 
 # ----------------------------------------------------------------------------- frames

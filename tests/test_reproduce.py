@@ -32,7 +32,7 @@ def test_climbing_circle_only_with_forward_law(claims):
     _, rows = claims
     assert holds(rows, "ac4", "forward")["holds"]
     faithful = holds(rows, "ac4", "faithful")
-    assert not faithful["holds"]  # NF_SPEC §9.1: the law as written slides back and forth instead
+    assert not faithful["holds"]  # docs/design/nf.md §9.1: the law as written slides back and forth instead
     assert faithful["evidence"]["reversing_steps"] > 100
 
 

@@ -2,7 +2,7 @@
 
 Every number comes from the simulator's episode metrics
 (:class:`~nfair_env.metrics.EpisodeMetrics`), computed from the trajectories, never by the
-policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (NF_SPEC §9.1's
+policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (docs/design/nf.md §9.1's
 forward-flight variant), "nf-aircraft" (the faithful law with the turn-to-descend rule for
 aircraft that cannot reverse), "nf-aircraft-atc" (that law with the ATC preset chosen on the
 validation seeds atc5-val: d_s = 20 NM), "direct" (direct to goal, no avoidance), "mvp" /

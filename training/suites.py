@@ -30,7 +30,7 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
     "atc10": (SuiteEntry("random_atc", tuple(range(10000, 10030)), {"n_aircraft": 10, "density": 15.0}),),
     # two-aircraft encounters in ATC units (deterministic geometry)
     "encounters-atc": (SuiteEntry("head_on_atc", (10000,)), SuiteEntry("crossing_atc", (10000,))),
-    # the paper's frame: random 5-aircraft batches like NF_SPEC §9
+    # the paper's frame: random 5-aircraft batches like docs/design/nf.md §9
     "paper-random5": (SuiteEntry("random", tuple(range(10000, 10020)), {"n_aircraft": 5}),),
     # validation seeds for the denser suites (model selection), disjoint from atc10's / atc20's
     "atc10-val": (SuiteEntry("random_atc", tuple(range(20000, 20010)), {"n_aircraft": 10, "density": 15.0}),),

@@ -1,4 +1,4 @@
-"""The affine map between a scenario's frame and the normalised, kappa-scaled NF frame (NF_SPEC §6.2).
+"""The affine map between a scenario's frame and the normalised, kappa-scaled NF frame (docs/design/nf.md §6.2).
 
 Phi and all default parameters of :class:`~baselines.nf.options.NFParams` and
 :class:`~baselines.nf.options.NFOptions` are meant in that frame; :class:`NFFrame` maps one

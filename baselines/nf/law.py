@@ -1,6 +1,6 @@
 """The seed paper's decentralised control law (3)–(8) on the dipolar NF, in the normalised frame.
 
-:func:`nf_controls` runs the law for all aircraft at once (NF_SPEC §4–§5), as a chain of
+:func:`nf_controls` runs the law for all aircraft at once (docs/design/nf.md §4–§5), as a chain of
 stages, each a function of its own:
 
 1. the potential (:func:`potential_stage`): Phi_i, grad_i Phi_i and dPhi_i/dt from the
@@ -26,7 +26,7 @@ Three laws (``NFOptions.law``):
   backs onto its goal when it is past the target plane (p > 0). With "aircraft" kinematics
   (u_min > 0) :class:`~baselines.nf.policy.NFPolicy` clips such reversing commands to u_min
   (counted in ``stats.reverse_clipped``): the law's Phi-decrease argument is then void.
-* ``"forward"`` (NF_SPEC §9.1, not in the paper): outside the target cylinder and belt
+* ``"forward"`` (docs/design/nf.md §9.1, not in the paper): outside the target cylinder and belt
   (||n - n_d|| > c + b) u = +|u| and the heading reference is the heading of -grad_h Phi;
   sigma_Phi is computed with the actual P u; inside, the paper's sgn(p) logic. omega_max is
   mandatory (default 0.005 rad per normalised time unit). It gives up per-aircraft
@@ -226,7 +226,7 @@ def _arr(x: Any, shape: tuple[int, ...]) -> np.ndarray:
 def potential_stage(inp: LawInputs, params: NFParams, pairs: np.ndarray | None, active: np.ndarray | None,
                     sensing_radius: np.ndarray, block: int | None = None,
                     neighbourhood: Neighbourhood | None = None) -> PotentialStage:
-    """Stage 1: Phi_i, grad_i Phi_i and dPhi_i/dt (NF_SPEC §2, §3).
+    """Stage 1: Phi_i, grad_i Phi_i and dPhi_i/dt (docs/design/nf.md §2, §3).
 
     Dense blocks (every slot of a copy a candidate, inactive ones masked) when no pairs are
     given, the form is the product and N <= ``DENSE_EVAL_MAX_N``; otherwise a sparse pair list
@@ -276,7 +276,7 @@ def potential_stage(inp: LawInputs, params: NFParams, pairs: np.ndarray | None, 
 
 def forward_mask(dh2: np.ndarray, G: np.ndarray, can_reverse: np.ndarray, r_belt: np.ndarray,
                  fallback: str) -> np.ndarray:
-    """Where the forward law flies forward with the heading of -grad_h Phi (NF_SPEC §9.1).
+    """Where the forward law flies forward with the heading of -grad_h Phi (docs/design/nf.md §9.1).
 
     Outside the target cylinder and belt (horizontal distance > c + b), except, with
     ``fallback == "neighbours"``, for reversing-capable aircraft with a neighbour within d_s
@@ -556,7 +556,7 @@ def _escape(col, pos, heading, pairs, rs2, rw, ud, can_reverse, a_c, a_d, wcap, 
 
 
 def collided_stage(inp: LawInputs, pot: PotentialStage, u, w, omega, omega_capped, opt: NFOptions):
-    """Stage 6: controls where Phi_i = 1 (NF_SPEC §2.8: gradients 0, the law undefined).
+    """Stage 6: controls where Phi_i = 1 (docs/design/nf.md §2.8: gradients 0, the law undefined).
 
     "escape" (default, [OURS]): fly at u_d straight away from the contacts (and back into
     the workspace ball); "hold": u = w = omega = 0. Other aircraft are unchanged.
@@ -610,7 +610,7 @@ def nf_controls(
     u_min: np.ndarray | float | None = None,
     neighbour_pos: np.ndarray | None = None,
 ) -> NFControls:
-    """The control law (3)–(8) for all aircraft at once, normalised frame (NF_SPEC §4).
+    """The control law (3)–(8) for all aircraft at once, normalised frame (docs/design/nf.md §4).
 
     Decentralised: aircraft i uses only its own state and goal and the positions and
     broadcast velocities of the aircraft within d_s (``params.sensing_radius``) of its copy.

@@ -1,4 +1,4 @@
-"""Options of the dipolar navigation function and of the control law (NF_SPEC §2, §4, §6.1).
+"""Options of the dipolar navigation function and of the control law (docs/design/nf.md §2, §4, §6.1).
 
 Two frozen, validated records, both in the normalised frame:
 
@@ -18,21 +18,21 @@ from typing import Any
 
 import numpy as np
 
-#: Forms of the collision function G_i (NF_SPEC §2.4).
+#: Forms of the collision function G_i (docs/design/nf.md §2.4).
 FORMS = ("product", "rvf")
 #: Control laws (see :class:`NFOptions`).
 LAWS = ("faithful", "forward", "aircraft")
-#: Reference-heading regularisations near rho = 0 (NF_SPEC §4.8).
+#: Reference-heading regularisations near rho = 0 (docs/design/nf.md §4.8).
 BLENDS = ("vector", "angle")
-#: Forward-law fallbacks (NF_SPEC §9.1).
+#: Forward-law fallbacks (docs/design/nf.md §9.1).
 FALLBACKS = ("none", "neighbours")
 #: Controls where Phi_i = 1.
 COLLIDED_MODES = ("escape", "hold")
 
-#: u_d in the normalised frame: the seed's tuning (NF_SPEC §6.1) holds at this speed.
+#: u_d in the normalised frame: the seed's tuning (docs/design/nf.md §6.1) holds at this speed.
 NORMALISED_DESIRED_SPEED = 5e-4
 
-#: Default omega cap of the forward law (rad per normalised time unit, NF_SPEC §9.1).
+#: Default omega cap of the forward law (rad per normalised time unit, docs/design/nf.md §9.1).
 FORWARD_OMEGA_MAX = 0.005
 
 
@@ -58,10 +58,10 @@ def validate_number(obj: Any, name: str, lo: float | None = None, lo_open: bool 
 
 @dataclass(frozen=True)
 class NFOptions:
-    """Options of the control law, all in the normalised frame (NF_SPEC §4, §6.1).
+    """Options of the control law, all in the normalised frame (docs/design/nf.md §4, §6.1).
 
     Attributes:
-        law: "faithful" (the paper's law, default), "forward" (NF_SPEC §9.1) or "aircraft"
+        law: "faithful" (the paper's law, default), "forward" (docs/design/nf.md §9.1) or "aircraft"
             (the faithful law with the turn-to-descend rule for aircraft that cannot reverse:
             see :mod:`baselines.nf.law`).
         epsilon: epsilon > 0 of (3) and (5a), 1/length (U epsilon is 1/time).
@@ -86,11 +86,11 @@ class NFOptions:
         tau: half-width of the phi_nh-dot directional stencil (§4.9), time, > 0.
         blend: reference-heading regularisation near rho = 0 (§4.8): "vector" (default,
             v = sgn(p) grad_h Phi + max(0, eps_rho - rho) J_d) or "angle" (the angle blend
-            phi_d + (rho / eps_rho) wrap(phi_nh - phi_d) used by the NF_SPEC prototype).
-        forward_fallback: forward law only: "none" (default: NF_SPEC §9.1 as written) or
+            phi_d + (rho / eps_rho) wrap(phi_nh - phi_d) used by the prototype of docs/design/nf.md §9).
+        forward_fallback: forward law only: "none" (default: docs/design/nf.md §9.1 as written) or
             "neighbours" (an aircraft with any neighbour within d_s, i.e. G_i < 1, runs the
             faithful law, which restores the per-aircraft Phi decrease during encounters;
-            NF_SPEC §9.1's "untested safeguard"; it avoids the collisions of "none" in exactly
+            docs/design/nf.md §9.1's "untested safeguard"; it avoids the collisions of "none" in exactly
             symmetric head-on / crossing encounters, but on paper5 it makes aircraft 3 speed
             up for 25 steps). Aircraft that cannot reverse never fall back (see
             ``can_reverse`` of :func:`nf_controls`).
@@ -145,7 +145,7 @@ class NFOptions:
 
 @dataclass(frozen=True)
 class NFParams:
-    """Parameters of the navigation function (normalised frame, NF_SPEC §6.1 defaults).
+    """Parameters of the navigation function (normalised frame, docs/design/nf.md §6.1 defaults).
 
     Attributes:
         k: exponent k of (2), >= 1 and <= 20 (larger overflows nothing but makes Phi flat).
@@ -156,7 +156,7 @@ class NFParams:
             r_i + r_j of every pair (checked at evaluation time).
         workspace_radius: R_w > 0 of the workspace ball centred at the origin, length.
         kappa: vertical scale z_frame = kappa * z / L used when a scenario's coordinates are
-            mapped into the frame (NF_SPEC §6.2); ``None`` = automatic (1 for normalised
+            mapped into the frame (docs/design/nf.md §6.2); ``None`` = automatic (1 for normalised
             scenarios, S_h / S_v for SI ones); must be > 0 when given. :func:`potential` itself
             takes frame coordinates and does not use it.
         form: "product" (default, §2.4a) or "rvf" (relation verification functions, §2.4b).

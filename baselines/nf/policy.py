@@ -122,7 +122,7 @@ class NFPolicy:
             frame) when ``use_scenario_sensing``.
         radius: collision radius the NF keeps apart: "auto" (the aircraft radius for
             normalised scenarios; max(radius, sep_h / 2) for SI ones, so that
-            r_i + r_j = S_h: the protected zone, NF_SPEC §6.2), "collision" or "separation".
+            r_i + r_j = S_h: the protected zone, docs/design/nf.md §6.2), "collision" or "separation".
         use_scenario_sensing: take d_s from the scenario (``scenario.sensing_radius``, or the
             batch's ``sensing_radius``, which is the env config's when set).
         phi_rise_tol: tolerance of the Phi-rise counter.

@@ -1,6 +1,6 @@
 """The decentralised dipolar navigation function Phi_i of the seed paper, eq. (2), and its gradients.
 
-Implements NF_SPEC §2 and §3 (the spec lives in the design notes, not in this package):
+Implements docs/design/nf.md §2 and §3:
 
     Phi_i = N_i / (N_i^k + B_i)^(1/k),   N_i = gamma_i + f(G_i),   B_i = H_i * G_i * beta0_i
 
@@ -17,7 +17,7 @@ Collision convention (§2.8): where any bhat_ij <= 0 (contact or overlap) or bet
 Phi_i := 1, every gradient of Phi_i := 0 and ``collided[i]`` is set.
 
 Everything is evaluated in the *normalised frame* (workspace ball of radius ``R_w`` ~ 1 centred
-at the origin, vertical axis already scaled by kappa): Phi is not unit-invariant (NF_SPEC §6.2).
+at the origin, vertical axis already scaled by kappa): Phi is not unit-invariant (docs/design/nf.md §6.2).
 :class:`baselines.nf.frame.NFFrame` maps scenario coordinates into that frame.
 
 Two neighbour layouts share one copy of the algebra (:func:`assemble`):
@@ -147,7 +147,7 @@ def _segments(pi: np.ndarray, n: int) -> tuple[np.ndarray, int]:
 def _product_G(bh: np.ndarray, pi: np.ndarray, rank: np.ndarray, kmax: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     """G_i = prod_j bhat_ij and the leave-one-out products dG_i/dbhat_ij, division-free.
 
-    Uses a padded (N, K) array (pad 1) and prefix/suffix cumulative products (NF_SPEC §4.12).
+    Uses a padded (N, K) array (pad 1) and prefix/suffix cumulative products (docs/design/nf.md §4.12).
     """
     if kmax == 1:
         G = np.ones(n)
@@ -193,7 +193,7 @@ def _loo_prod(a: np.ndarray, axis: int = -1) -> np.ndarray:
 
 
 def _rvf_dense(B: np.ndarray, lam: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """RVF collision function (NF_SPEC §2.4b) on a dense (N, K) bhat array.
+    """RVF collision function (docs/design/nf.md §2.4b) on a dense (N, K) bhat array.
 
     Relations are all nonempty subsets of the K slots (a fixed list, so G is continuous as
     neighbours enter and leave range: far slots have bhat = 1). Normalised so that G = 1 when
@@ -273,7 +273,7 @@ def _back(a: np.ndarray, first: int = 0) -> np.ndarray:
 
 
 def _quotient(N: np.ndarray, B: np.ndarray, collided: np.ndarray, k: float):
-    """Phi = N / (N^k + B)^(1/k) and c = (N^k + B)^(-1/k-1) (NF_SPEC §3.1), with N = B = 1
+    """Phi = N / (N^k + B)^(1/k) and c = (N^k + B)^(-1/k-1) (docs/design/nf.md §3.1), with N = B = 1
     substituted on collided aircraft (their Phi is set to 1 by the caller).
 
     Returns (any collided, N, B, c, phi). base > 0 off collisions: N >= 0 and B > 0 there.
@@ -299,7 +299,7 @@ def assemble(
     contact: np.ndarray,
     params: NFParams,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Phi_i and grad_i Phi_i from G_i and grad_i G_i: the algebra of NF_SPEC §2.8 and §3.1-§3.3.
+    """Phi_i and grad_i Phi_i from G_i and grad_i G_i: the algebra of docs/design/nf.md §2.8 and §3.1-§3.3.
 
     The one place the goal, workspace, dipole and cooperation terms and the quotient rule are
     written; both neighbour layouts of :class:`Neighbourhood` call it. Any aircraft shape A is
@@ -666,7 +666,7 @@ class Neighbourhood:
         return ev.cgp.take(self.pi)[:, None] * ev.w
 
     def dphidt(self, ev: Evaluation, vel: np.ndarray) -> np.ndarray:
-        """dPhi_i/dt due to the others, sum_j grad_j Phi_i . v_j (NF_SPEC §3.4).
+        """dPhi_i/dt due to the others, sum_j grad_j Phi_i . v_j (docs/design/nf.md §3.4).
 
         Args:
             ev: an unstacked :class:`Evaluation` with ``w``. vel: A + (3,) neighbour velocities.
@@ -766,7 +766,7 @@ def potential(
     pairs: np.ndarray | None = None,
     method: str = "auto",
 ) -> Potential:
-    """Evaluate Phi_i, grad_i Phi_i and grad_j Phi_i for all aircraft (NF_SPEC §2–§3).
+    """Evaluate Phi_i, grad_i Phi_i and grad_j Phi_i for all aircraft (docs/design/nf.md §2–§3).
 
     Args:
         positions: (N, 3) positions q_i in the normalised frame (workspace ball centred at the
@@ -823,7 +823,7 @@ def potential(
 
 
 def potential_time_derivative(pot: Potential, velocities: np.ndarray) -> np.ndarray:
-    """dPhi_i/dt due to the others, sum_j grad_j Phi_i . qdot_j (NF_SPEC §3.4).
+    """dPhi_i/dt due to the others, sum_j grad_j Phi_i . qdot_j (docs/design/nf.md §3.4).
 
     Args:
         pot: a :class:`Potential`.

@@ -7,13 +7,13 @@ from typing import Any
 
 from ..units import DEG, FL, FT, KT, NM, PAPER_DESIRED_SPEED, SEP_H_ENROUTE_M, SEP_V_ENROUTE_M
 
-#: The seed paper's frame (section VI) and NF_SPEC §6.1: workspace radius 1, dt = 1.
+#: The seed paper's frame (section VI) and docs/design/nf.md §6.1: workspace radius 1, dt = 1.
 NORMALISED: dict[str, Any] = dict(
     limits=dict(
         u_min=-4 * PAPER_DESIRED_SPEED,  # model (1) reverses ("paper" kinematics)
-        u_max=4 * PAPER_DESIRED_SPEED,  # NF_SPEC's u_max guard, 4 u_d
+        u_max=4 * PAPER_DESIRED_SPEED,  # the u_max guard of docs/design/nf.md §4.7, 4 u_d
         u_desired=PAPER_DESIRED_SPEED,
-        omega_max=0.05,  # rad / time unit (NF_SPEC §6.1: "none, or 0.05")
+        omega_max=0.05,  # rad / time unit (docs/design/nf.md §6.1: "none, or 0.05")
         climb_limit=15 * DEG,
         descent_limit=-20 * DEG,
         radius=0.025,
@@ -31,7 +31,7 @@ NORMALISED: dict[str, Any] = dict(
     units="normalised",
 )
 
-#: ATC units (SI): A320-like cruise (ARCHITECTURE §3), ICAO en-route separation.
+#: ATC units (SI): A320-like cruise (docs/design/architecture.md §3), ICAO en-route separation.
 ATC: dict[str, Any] = dict(
     limits=dict(
         u_min=180.0,  # m/s (350 kt), forward flight only ("aircraft" kinematics)

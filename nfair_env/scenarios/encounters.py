@@ -22,7 +22,8 @@ def _frame(units: str) -> tuple[float, float, Workspace, int]:
 
 #: Relative offset that breaks the exact mirror symmetry of the encounters. A perfectly
 #: symmetric encounter sits on a saddle of any potential field (the NF deadlocks there,
-#: NF_SPEC §5); real encounters are never exact. NF_SPEC's own head-on test uses 1%.
+#: docs/design/nf.md §5); real encounters are never exact.
+#: The prototype's own head-on test (docs/design/nf.md §9) uses 1%.
 SYMMETRY_BREAK = 0.01
 
 

@@ -1,8 +1,8 @@
-"""``paper5``: the seed paper's section VI test case, as reconstructed in NF_SPEC §8.
+"""``paper5``: the seed paper's section VI test case, as reconstructed in docs/design/nf.md §8.
 
 Five aircraft with converging straight-line paths in the normalised frame (workspace ball of
 radius 1, u_d = 5e-4, alpha_C = 15 deg, alpha_D = -20 deg, c = 0.01, dt = 1). The start and
-goal coordinates are NF_SPEC's reconstruction (the paper does not print them).
+goal coordinates are our reconstruction (docs/design/nf.md §8) (the paper does not print them).
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ PAPER5_GOAL = np.array(
 def paper5(rng: np.random.Generator | None = None, **overrides: Any) -> Scenario:
     """The 5-aircraft scenario of the paper's section VI (deterministic; ``rng`` unused)."""
     check_overrides("paper5", overrides)
-    overrides.setdefault("description", "Seed paper section VI, reconstruction of NF_SPEC §8")
+    overrides.setdefault("description", "Seed paper section VI, reconstruction of docs/design/nf.md §8")
     return build_scenario(
         "paper5", PAPER5_START, PAPER5_GOAL, "normalised", Workspace("sphere", (0, 0, 0), 1.0),
         max_steps=overrides.pop("max_steps", 10000), **overrides,

@@ -85,7 +85,7 @@ def random_traffic(
     """Random traffic with conflicts ahead.
 
     Normalised frame: starts on a ring of radius 0.5-0.7, z in [-0.3, 0.3], goals roughly
-    opposite (as NF_SPEC §9's random batches), goals at least ``sensing_radius / 2`` apart.
+    opposite (as docs/design/nf.md §9's random batches), goals at least ``sensing_radius / 2`` apart.
     ``density`` applies to ATC units only (an error in the normalised frame).
 
     ATC units: a square box of side sqrt(N / density) NM (``density`` in aircraft per

@@ -1,6 +1,6 @@
 """The framework-free batched simulator (B copies x N aircraft): no PettingZoo, no Gymnasium spaces.
 
-See ARCHITECTURE §6: every public API (the PettingZoo env, ``nfair_env.vector_env``, the SB3
+See docs/design/architecture.md §6: every public API (the PettingZoo env, ``nfair_env.vector_env``, the SB3
 VecEnv) is a view of :class:`Simulator`.
 
 Modules: :mod:`.state` (the batched records), :mod:`.kernels` (pairwise formulas, written
