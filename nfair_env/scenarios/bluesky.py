@@ -637,7 +637,8 @@ class _Reader:
 
     def _vertices(self, c: Command, a: tuple[str, ...]) -> tuple:
         if len(a) < 6 or len(a) % 2:
-            raise self.err(c.lineno, c.name, f"a polygon needs lat,lon pairs of at least 3 vertices, got {len(a)} values")
+            msg = f"a polygon needs lat,lon pairs of at least 3 vertices, got {len(a)} values"
+            raise self.err(c.lineno, c.name, msg)
         return tuple((_lat(a[i], self.err, c.lineno, c.name), _lon(a[i + 1], self.err, c.lineno, c.name))
                      for i in range(0, len(a), 2))
 
@@ -940,7 +941,8 @@ def _build(p: Path, rd: _Reader, ref, use_types, route_length, max_range, name, 
             limits["u_max"] = np.where(out, scale * lim_d["u_max"], hi)
         bad = [f"{ac[k].acid} {u_des[k] / BS_KT:.0f} kt TAS (line {ac[k].line})" for k in np.flatnonzero(out)]
         notes.append(f"{len(bad)} aircraft fly outside their speed range (the generic jet's "
-                     f"{lim_d['u_min'] / BS_KT:.0f}-{lim_d['u_max'] / BS_KT:.0f} kt TAS{', or their type' if use_types else ''}"
+                     f"{lim_d['u_min'] / BS_KT:.0f}-{lim_d['u_max'] / BS_KT:.0f} kt TAS"
+                     f"{', or their type' if use_types else ''}"
                      f"'s) and get their own, the generic jet's envelope scaled to their speed: {_warn_list(bad)}")
     try:
         return build_scenario(name or p.stem, start, goal, "si", workspace, max_steps, start_heading=phi,
@@ -965,7 +967,8 @@ def _workspace(p, rd: _Reader, area, shape, proj, xs, ys, zs, notes) -> Workspac
         r = shape.coords[2] * NM
     else:
         cx, cy, r = _enclosing_cylinder(shape, proj)
-        notes.append(f"the {shape.kind} area of line {shape.line} becomes its enclosing cylinder (radius {r / NM:.1f} NM about "
+        notes.append(f"the {shape.kind} area of line {shape.line} becomes its enclosing cylinder "
+                     f"(radius {r / NM:.1f} NM about "
                      "its centre): nfair workspaces are cylinders")
     z_min = shape.bottom * FT if shape.bottom is not None else min(ATC_Z_MIN, float(zs.min()))
     z_max = shape.top * FT if shape.top is not None else max(ATC_Z_MAX, float(zs.max()))

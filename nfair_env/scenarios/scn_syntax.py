@@ -7,7 +7,8 @@ What BlueSky's scenario reader and stack accept, as :func:`read_commands` reads 
 * A line is ``TIME>COMMANDS``. ``TIME`` is ``H:MM:SS[.ss]`` with any number of digits per
   field and optional blanks around it; further ``:``-fields are ignored, as BlueSky's
   reader does (``0:00:00:00>`` is t = 0). A line without a time prefix runs at the time
-  of the line before (t = 0 at the top; BlueSky skips such a line, nfair is lenient). BlueSky runs a file's lines in order, a line
+  of the line before (t = 0 at the top; BlueSky skips such a line, nfair is lenient). BlueSky runs a file's lines in
+  order, a line
   timed earlier than the one before it when that one is due: the effective time is the
   running maximum, and that is the ``time`` given here.
 * ``COMMANDS`` is one or more commands separated by ``;``.

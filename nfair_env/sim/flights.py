@@ -12,7 +12,8 @@ point (``goal_pos``), leaves the workspace, collides or the episode ends, and fr
 * pair events counted the field's way (TU Delft's BlueSky studies): onsets of predicted
   conflicts (BlueSky's state-based detection within the scenario's lookahead, less level
   pairs one vertical minimum apart: :func:`~nfair_env.sim.kernels.on_vertical_boundary`), of
-  losses of separation (:func:`~nfair_env.sim.kernels.in_los`) and of NMACs (500 ft horizontally and 100 ft vertically), each pair of
+  losses of separation (:func:`~nfair_env.sim.kernels.in_los`) and of NMACs (500 ft horizontally and 100 ft vertically),
+  each pair of
   flights counted once per onset, from the scenario's :class:`FlowSpec` warm-up on and where
   the pair's midpoint lies inside the logging area; flight hours inside the logging area.
 
@@ -220,8 +221,8 @@ class FlightLog:
         lp = res.los_pairs
         if lp.shape[0]:
             d = p[lp[:, 1]] - p[lp[:, 0]]
-            s_l = normalised_separation(horizontal_distance(d[:, 0], d[:, 1]), d[:, 2],
-                                        pair_zone(shl[lp[:, 0]], shl[lp[:, 1]]), pair_zone(svl[lp[:, 0]], svl[lp[:, 1]]))
+            zone_h, zone_v = pair_zone(shl[lp[:, 0]], shl[lp[:, 1]]), pair_zone(svl[lp[:, 0]], svl[lp[:, 1]])
+            s_l = normalised_separation(horizontal_distance(d[:, 0], d[:, 1]), d[:, 2], zone_h, zone_v)
             lp = lp[in_los(s_l)]
         f_n = log.n_flights
         for kind, pairs in (("conflict", cp), ("los", lp)):
