@@ -195,16 +195,16 @@ def los_events(pos: np.ndarray, fly: np.ndarray, sep_h: np.ndarray, sep_v: np.nd
             r, i, j = np.nonzero(los)
             out.append(np.stack([r + a, i, j], axis=-1))
     else:  # a spatial index per row (conflicts.pair_separation, the simulator's sparse path)
-        for r in range(t_):  # one k-d tree query per recorded row
-            act = np.flatnonzero(fly[r])
+        for row in range(t_):  # one k-d tree query per recorded row
+            act = np.flatnonzero(fly[row])
             if act.size < 2:
                 continue
-            sh, sv = (sep_h[r], sep_v[r]) if per_row else (sep_h, sep_v)
-            sep = pair_separation(pos[r, act], sh[act], sv[act], 1.0)
+            sh, sv = (sep_h[row], sep_v[row]) if per_row else (sep_h, sep_v)
+            sep = pair_separation(pos[row, act], sh[act], sv[act], 1.0)
             los = in_los(sep.norm_sep)  # s < 1 - BOUNDARY_TOL, as the simulator
             if np.any(los):
                 pr = act[sep.pairs[los]]
-                out.append(np.concatenate([np.full((pr.shape[0], 1), r), pr], axis=1))
+                out.append(np.concatenate([np.full((pr.shape[0], 1), row), pr], axis=1))
     if not out:
         return np.zeros((0, 3), np.int64)
     return np.concatenate(out).astype(np.int64)
@@ -380,6 +380,7 @@ def replay_data(
     # a timed scenario lists flights, not slots: each slot takes its flight's zone and goal
     per_flight = fid is not None and (bool(getattr(scenario, "is_timed", False)) or sh_a.shape[0] != n)
     if per_flight:
+        assert fid is not None
         if fid.max(initial=-1) >= sh_a.shape[0]:
             raise ValueError(f"flight_id must be < the scenario's {sh_a.shape[0]} flights, got {int(fid.max())}")
         f0 = np.maximum(fid, 0)
@@ -391,7 +392,7 @@ def replay_data(
         sep_v = np.broadcast_to(sv_a, (n,)).copy()
     if goal is None:
         gp = np.asarray(scenario.goal_pos, float)
-        g = gp[np.maximum(fid, 0)] if per_flight else np.broadcast_to(gp, (n, 3))
+        g = gp[np.maximum(fid, 0)] if per_flight and fid is not None else np.broadcast_to(gp, (n, 3))
     else:
         g = np.asarray(goal, float)
         if g.shape not in ((n, 3), (t_, n, 3)) or not np.isfinite(g).all():

@@ -236,6 +236,9 @@ class LearnedPolicy:
             ``meta["reference"]``).
     """
 
+    #: SHA-256 of the policy weights (set by :func:`load_policy`; None for a model made in memory)
+    weights_sha256: str | None = None
+
     def __init__(self, model: Any, meta: dict[str, Any], reference: Any = None) -> None:
         self.model = model
         self.meta = dict(meta)

@@ -2,7 +2,7 @@
 
 Every ``results.json`` that ``nfair evaluate`` writes holds ``provenance(policy)``::
 
-    {"model_sha256": "9f2c...",   # SHA-256 of the policy weights (training.safe_load.weights_sha256); None for built-ins
+    {"model_sha256": "9f2c...",   # SHA-256 of the weights (training.safe_load.weights_sha256); None for built-ins
      "nfair_version": "0.1.0",
      "git_commit": "1da70c2...+dirty"}   # None outside a git checkout
 """

@@ -67,7 +67,8 @@ class _Recorder:
         self.policy = policy
         self.name = getattr(policy, "name", type(policy).__name__)
         self.overlays: list[np.ndarray | None] = []
-        self.label = self.kind = None
+        self.label: str | None = None
+        self.kind: str | None = None
 
     @property
     def stats(self):

@@ -210,6 +210,9 @@ def spaces_from_meta(meta: dict[str, Any]):
                        respawn=False)
     obs, act = venv.observation_space, venv.action_space
     venv.close()
+    from gymnasium.spaces import Box
+
+    assert isinstance(obs, Box) and isinstance(act, Box)
     if meta.get("schedule") is not None:
         from .schedule import ScheduleHook
 
@@ -276,7 +279,7 @@ def _constant(key: str, recorded: Any, meta: dict[str, Any], where: str) -> floa
     if isinstance(from_meta, bool) or not isinstance(from_meta, (int, float, type(None))):
         raise UnsafeModelError(f"{where}: data entry {key!r}: algo_kwargs[{key!r}] = {from_meta!r} is not a number "
                                "(a schedule cannot be rebuilt)")
-    value = float(from_meta if from_meta is not None else readable)
+    value = float(from_meta) if from_meta is not None else float(readable)  # type: ignore[arg-type]  # not both None
     if readable is not None and not (value == readable or (math.isnan(value) and math.isnan(readable))):
         raise InputError("model", f"{where}: data entry {key!r}: the metadata records {value}, the zip {readable}")
     return value
@@ -332,7 +335,8 @@ def rebuild_data(data: dict[str, Any], meta: dict[str, Any], algo_cls: Any, spac
     if isinstance(out.get("policy_kwargs"), dict):
         out["policy_kwargs"] = {k: v for k, v in out["policy_kwargs"].items() if k != "device"}
     if isinstance(out.get("learning_rate"), bool) or not isinstance(out.get("learning_rate"), (int, float)):
-        raise UnsafeModelError(f"{where}: data entry 'learning_rate' must be a number, got {out.get('learning_rate')!r}")
+        lr = out.get("learning_rate")
+        raise UnsafeModelError(f"{where}: data entry 'learning_rate' must be a number, got {lr!r}")
     return out
 
 
