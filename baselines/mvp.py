@@ -58,7 +58,7 @@ from .base import actions_dict
 from .direct import direct_guidance
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from .base import EnvView
 
 __all__ = [
     "MVPResolution",
@@ -584,6 +584,9 @@ class MVPPolicy:
         self._env_scenario = None
         self._env_steps = 0
         self._step_time: float | None = None
+        #: (B, N, 3) the resolution velocity change ``dv`` of the last ``controls`` call
+        #: (after ``dv_scale``; 0 for aircraft without a conflict pair), None before one.
+        self.last_dv: np.ndarray | None = None
 
     # ------------------------------------------------------------------ batched core
     def reset_memory(self) -> None:
@@ -674,6 +677,7 @@ class MVPPolicy:
                 raise ValueError(f"dv_scale must be finite factors >= 0 of shape ({b}, {n}), got "
                                  f"{getattr(f, 'shape', None)}")
             dv = dv * f.reshape(bn, 1)
+        self.last_dv = dv.reshape(b, n, 3)  # the resolution velocity change of this call (replay overlay)
         # the autopilot: direct guidance (also BlueSky's ap.vs in the 3D altitude rule)
         r_al = np.maximum(scenarios.target_radius, 2.0 * scenarios.arrival_radius)[:, None]
         lim = scenarios.limits
@@ -852,13 +856,13 @@ class MVPPolicy:
         return reso
 
     # ------------------------------------------------------------------ single env
-    def reset(self, env: "NfairParallelEnv") -> None:
+    def reset(self, env: "EnvView") -> None:
         """Forget all memory; prepare the B = 1 batch of ``env``'s scenario."""
         self.reset_memory()
         self._env_steps = 0
         self._bind(env)
 
-    def _bind(self, env: "NfairParallelEnv") -> None:
+    def _bind(self, env: "EnvView") -> None:
         cfg = getattr(env, "config", None)
         live = getattr(env, "slot_batch", None) if env.scenario.is_timed else None
         # flows: the env's live slot rows (they change as flights enter; scenario_id tells when)
@@ -867,7 +871,7 @@ class MVPPolicy:
         self._env_scenario = env.scenario
         self._step_time = env.scenario.dt * int(getattr(cfg, "substeps", 1) or 1)
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents of the single PettingZoo env (B = 1)."""
         if self._env_scenario is not env.scenario:
             self.reset(env)

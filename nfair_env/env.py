@@ -81,9 +81,10 @@ class NfairParallelEnv(ParallelEnv):
     episode's flights are possible agents and ``observation_space(agent)`` /
     ``action_space(agent)`` hold for each (built on first use). Flights that never enter
     in an episode never appear (each flight's spaces are seeded with its index when first
-    built, so equal envs sample equal actions for flights that join late). ``env.agents`` can be empty for a while between flights:
-    the episode is over when :attr:`episode_over` is True (the horizon, or every flight has
-    entered and ended); ``step({})`` advances an empty sky. ``infos[agent]`` always holds
+    built, so equal envs sample equal actions for flights that join late). ``env.agents``
+    can be empty for a while between flights: the episode is over when :attr:`episode_over`
+    is True (the horizon, or every flight has entered and ended); ``step({})`` advances an
+    empty sky. ``infos[agent]`` always holds
     ``flight`` (its index) and ``slot`` (the simulator slot it flies in); a flight's slot
     may be reused by a later flight. :meth:`agent_index` maps a flight to its slot;
     :meth:`state` and :meth:`observe_slots` stay per slot (N = the scenario's ``slots``).
@@ -169,8 +170,9 @@ class NfairParallelEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         clip = float(self.config.obs_clip)
         # One space instance per agent, so seeding one agent's space does not seed another's.
-        self.observation_spaces = _Spaces(self.possible_agents, lambda: spaces.Box(-clip, clip, (self.sim.obs_dim,),
-                                                                                  np.float32), self.timed)
+        obs_dim = self.sim.obs_dim
+        self.observation_spaces = _Spaces(self.possible_agents,
+                                          lambda: spaces.Box(-clip, clip, (obs_dim,), np.float32), self.timed)
         self.action_spaces = _Spaces(self.possible_agents, lambda: spaces.Box(-1.0, 1.0, (3,), np.float32),
                                      self.timed)
         self.state_space = state_space(n)
@@ -317,12 +319,13 @@ class NfairParallelEnv(ParallelEnv):
             stacked = np.asarray(rows, dtype=np.float64).reshape(len(live), 3)
         if np.count_nonzero(np.isfinite(stacked)) != stacked.size:
             bad = next(a for a, r in zip(live, stacked) if not np.isfinite(r).all())
-            raise InputError(f"action of {bad}", f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
+            msg = f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}"
+            raise InputError(f"action of {bad}", msg)
         if len(idx) == self.n_slots:
             arr[0] = stacked
         elif idx:
             arr[0, idx] = stacked
-        out = self.sim._step(arr)
+        out = self.sim.step_validated(arr)
         self._over = bool(out.episode_over[0])
         if self.timed:
             return self._flight_dicts(live, idx, out)
@@ -416,7 +419,8 @@ class NfairParallelEnv(ParallelEnv):
         infos: dict[int, dict] = {}
         ended = np.flatnonzero(out.outcome[0])
         for i in ended.tolist():  # only the slots that end this step
-            infos[i] = {"outcome": OUTCOME_NAMES[int(out.outcome[0, i])], "reward_terms": self.sim.reward_breakdown(0, i)}
+            outcome = OUTCOME_NAMES[int(out.outcome[0, i])]
+            infos[i] = {"outcome": outcome, "reward_terms": self.sim.reward_breakdown(0, i)}
         if 0 in out.episode_metrics:
             em = out.episode_metrics[0].to_dict()
             for i in ended.tolist():
@@ -483,7 +487,7 @@ class NfairParallelEnv(ParallelEnv):
             raise ValueError("actions must be finite (no NaN or inf)")
         if self._over:
             raise RuntimeError("the episode is over: call reset()")
-        out = self.sim._step(a[None])
+        out = self.sim.step_validated(a[None])
         self._over = bool(out.episode_over[0])
         infos = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
         self._update_agents(out.terminated[0], out.truncated[0])

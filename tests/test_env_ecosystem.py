@@ -242,11 +242,11 @@ def test_pettingzoo_test_set(name):
         # check its first half (the episode ends at max_cycles) directly
         env = mod.parallel_env(max_cycles=4)
         env.reset(seed=0)
-        for step in range(14):  # bounded
+        steps = 0
+        while not env.episode_over and steps < 14:  # bounded
             env.step({a: env.action_space(a).sample() for a in env.agents})
-            if env.episode_over:
-                break
-        assert step + 1 == 4 and not env.agents
+            steps += 1
+        assert steps == 4 and not env.agents
     else:
         max_cycles_test(mod)
     state_test(mod.env(), mod.parallel_env(), num_cycles=20)

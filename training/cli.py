@@ -1,14 +1,17 @@
 """The ``nfair`` command line.
 
-    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
+    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip
+        --scenario NAME [--n-aircraft N]
                    --episodes E --seed S --out DIR
     nfair reproduce paper --out DIR
     nfair train --algo ppo|sac [--residual] --scenario NAME --timesteps T --seed S --out DIR [--resume]
     nfair scoreboard RESULTS.json ... --out DIR [--baseline nf]
     nfair select RUN_DIR --suite atc5-val
     nfair curves RUN_DIR [--out PNG]
+    nfair convert-models MODEL.zip ...
     nfair scenarios
     nfair export-bluesky SCENARIO [--seed S] [--n-aircraft N] [--scenario-options JSON] --out FILE.scn
+    nfair replay --policy P --scenario NAME [--n-aircraft N] [--scenario-options JSON] --seed K --out replay.html
 """
 
 from __future__ import annotations
@@ -18,6 +21,9 @@ import sys
 from pathlib import Path
 
 from .options import MAX_SEED, int_at_least
+
+TRUST_HELP = ("allow a model zip that is not nfair's (or needs unpickling): SB3's own load runs code inside the file; "
+              "only for files you trust (docs/models.md)")
 
 
 def _scenario_options(args: argparse.Namespace) -> dict:
@@ -47,13 +53,13 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
             raise ValueError("--episodes and --seed do not apply to --suite (a suite fixes its seeds; "
                              "--max-episodes limits them)")
         res = evaluate_suite(args.policy, args.suite, args.out, env_kwargs=env_kwargs, max_episodes=args.max_episodes,
-                             mode=args.mode)
+                             mode=args.mode, trust_code=args.trust_model_code)
     else:
         if args.max_episodes is not None:
             raise ValueError("--max-episodes applies to --suite only (use --episodes)")
         res = evaluate(args.policy, args.scenario or "paper5", 10 if args.episodes is None else args.episodes,
                        0 if args.seed is None else args.seed, args.out, _scenario_options(args), env_kwargs,
-                       mode=args.mode, dep=not args.no_dep)
+                       mode=args.mode, dep=not args.no_dep, trust_code=args.trust_model_code)
     print(format_table([res]))
     if "los_per_flight_hour" in res["summary"]:
         from .evaluate import FLOW_TABLE_METRICS
@@ -101,12 +107,21 @@ def cmd_scoreboard(args: argparse.Namespace) -> int:
 def cmd_select(args: argparse.Namespace) -> int:
     from .select import select_best
 
-    out = select_best(args.run, args.suite, from_log=args.from_log)
+    out = select_best(args.run, args.suite, from_log=args.from_log, trust_code=args.trust_model_code)
     print("| model | path eff | LoS | collisions | arrival |\n|---|---|---|---|---|")
     for r in [{"model": "nf (reference)", **out["nf"]}, *out["candidates"]]:
         print(f"| {r['model']} | {r['mean_path_efficiency']:.4f} | {r['los_count']:.2f} | {r['collisions']:.2f} | "
               f"{r['arrival_rate']:.2f} |")
     print(f"\nbest: {out['best']['model']} -> {Path(args.run) / 'best_model.zip'}")
+    return 0
+
+
+def cmd_convert_models(args: argparse.Namespace) -> int:
+    from .models import convert_model
+
+    for m in args.models:
+        path, sha = convert_model(m)
+        print(f"{path}  sha256 {sha}")
     return 0
 
 
@@ -137,8 +152,23 @@ def cmd_export_bluesky(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(args: argparse.Namespace) -> int:
+    from .replay import record_replay
+
+    env_kwargs = {"substeps": args.substeps} if args.substeps is not None else {}
+    html = {"frame_budget": args.frame_budget} if args.frame_budget is not None else {}
+    res = record_replay(args.policy, args.scenario, args.seed, args.html, _scenario_options(args), env_kwargs, **html)
+    m = res["metrics"]
+    print(f"wrote {res['path']} ({res['bytes'] / 1e6:.2f} MB, {res['rows']} rows"
+          f"{', overlay: ' + res['overlay'] if res['overlay'] else ''}): LoS {m['los_count']}, "
+          f"collisions {m['collisions']}, arrival {m['arrival_rate']:.2f}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
+    p = argparse.ArgumentParser(
+        prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring"
+    )
     p.add_argument("--debug", action="store_true", help="show tracebacks for user errors too")
     sub = p.add_subparsers(dest="command", required=True)
     common = argparse.ArgumentParser(add_help=False)
@@ -148,9 +178,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser = lambda *a, **k: _add(*a, parents=[common], **k)  # every subcommand takes --debug
 
     e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
-    e.add_argument("--policy", required=True, help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip")
-    e.add_argument("--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)")
-    e.add_argument("--suite", default=None, help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)")
+    e.add_argument(
+        "--policy", required=True,
+        help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip",
+    )
+    e.add_argument(
+        "--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)"
+    )
+    e.add_argument(
+        "--suite", default=None,
+        help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)",
+    )
     e.add_argument("--max-episodes", type=int_at_least(1), default=None,
                    help="with --suite: at most this many seeds per entry")
     e.add_argument("--n-aircraft", type=int_at_least(1), default=None, help="for circle/random families")
@@ -163,6 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="auto: batched policies fly all seeds of a scenario as one batch, others one env per seed")
     e.add_argument("--no-dep", action="store_true",
                    help="flow traffic: skip the extra run without resolution that gives the domino effect (dep)")
+    e.add_argument("--trust-model-code", action="store_true", help=TRUST_HELP)
     e.set_defaults(func=cmd_evaluate)
 
     r = sub.add_parser("reproduce", help="reproduce the seed paper's section VI (figures + claims table)")
@@ -192,7 +231,13 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--from-log", action="store_true",
                     help="score checkpoints from the run's own evaluations on the suite (eval_log.jsonl, "
                          "--eval-suite) instead of re-running them")
+    se.add_argument("--trust-model-code", action="store_true", help=TRUST_HELP)
     se.set_defaults(func=cmd_select)
+
+    cv = sub.add_parser("convert-models", help="write <model>.safetensors beside nfair model zips and record their "
+                                               "weights' SHA-256 (safe: nothing is unpickled)")
+    cv.add_argument("models", nargs="+", help="model zips or run directories")
+    cv.set_defaults(func=cmd_convert_models)
 
     cu = sub.add_parser("curves", help="plot a run's training curves (eval_log.jsonl) -> RUN/curves.png")
     cu.add_argument("run", help="a run directory of nfair train")
@@ -203,14 +248,32 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("scenario", help="registered scenario name (ATC units) or a scenario .json file")
     b.add_argument("--seed", type=int, default=0, help="the env's reset seed (the same traffic as nfair evaluate's)")
     b.add_argument("--n-aircraft", type=int, default=None, help="for circle/random families")
-    b.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"fleet": {"A320": 2, "E190": 1}}\'')
+    b.add_argument(
+        "--scenario-options", default=None,
+        help='extra family options as JSON, e.g. \'{"fleet": {"A320": 2, "E190": 1}}\'',
+    )
     b.add_argument("--ref-lat", type=float, default=52.0, help="latitude of nfair's origin, deg (default 52.0)")
     b.add_argument("--ref-lon", type=float, default=4.0, help="longitude of nfair's origin, deg (default 4.0)")
-    b.add_argument("--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)")
+    b.add_argument(
+        "--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)"
+    )
     b.add_argument("--area", action="store_true",
                    help="also write AREA NFAIRWS (BlueSky deletes leavers; crashes BlueSky 1.1.1 at its first step)")
     b.add_argument("--out", required=True, help="the .scn file to write")
     b.set_defaults(func=cmd_export_bluesky)
+
+    rp = sub.add_parser("replay", help="fly one seeded episode and write it as a self-contained HTML replay")
+    rp.add_argument("--policy", required=True, help="a registered policy (nfair evaluate's names) or a saved model.zip")
+    rp.add_argument("--scenario", default="paper5", help="registered scenario name or a scenario .json file")
+    rp.add_argument("--n-aircraft", type=int_at_least(1), default=None, help="for circle/random families")
+    rp.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"density": 20}\'')
+    rp.add_argument("--seed", type=int_at_least(0, MAX_SEED), default=0, help="the episode seed (default 0)")
+    rp.add_argument("--substeps", type=int_at_least(1), default=None, help="integration substeps per env step")
+    rp.add_argument("--frame-budget", type=int_at_least(1), default=None,
+                    help="aircraft-frames kept in the page (default 1000000; fewer: a smaller file)")
+    # dest "html": --out is a file here, not the output directory the other commands check
+    rp.add_argument("--out", dest="html", required=True, help="the .html file to write")
+    rp.set_defaults(func=cmd_replay)
 
     sc = sub.add_parser("scenarios", help="list registered scenarios")
     sc.set_defaults(func=cmd_scenarios)
@@ -252,7 +315,10 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 2
     if getattr(args, "_import_error", None):
-        raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 'nfair-env[train]' ({args._import_error})")
+        raise SystemExit(
+            "nfair train needs the training extras: pip install torch==2.13.0 && pip install -e '.[train]' "
+            f"({args._import_error})"
+        )
     try:
         _check_out(args)
         return int(args.func(args) or 0)

@@ -2,7 +2,7 @@
 
 Every number comes from the simulator's episode metrics
 (:class:`~nfair_env.metrics.EpisodeMetrics`), computed from the trajectories, never by the
-policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (NF_SPEC §9.1's
+policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (docs/design/nf.md §9.1's
 forward-flight variant), "nf-aircraft" (the faithful law with the turn-to-descend rule for
 aircraft that cannot reverse), "nf-aircraft-atc" (that law with the ATC preset chosen on the
 validation seeds atc5-val: d_s = 20 NM), "direct" (direct to goal, no avoidance), "mvp" /
@@ -34,6 +34,8 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from nfair_env.fileio import write_json_atomic
+
+from .provenance import provenance
 
 #: Scalar metrics shown in tables and scoreboards, with a short label and whether higher is better.
 TABLE_METRICS: list[tuple[str, str]] = [
@@ -67,10 +69,10 @@ FLOW_TABLE_METRICS: list[tuple[str, str]] = [
 ]
 
 
-def make_policy(spec: str):
+def make_policy(spec: str, trust_code: bool = False):
     """A policy from a registered name (:data:`baselines.registry.REFERENCE_NAMES`: "nf",
     "nf-forward", "nf-aircraft", "nf-aircraft-atc", "nf-aircraft-d10", "direct", "mvp", "mvp-3d") or a
-    saved-model path."""
+    saved-model path (loaded safely, :func:`training.models.load_policy`; ``trust_code`` as there)."""
     from baselines.registry import REFERENCE_POLICIES, make_reference_policy
 
     if spec in REFERENCE_POLICIES:
@@ -81,7 +83,7 @@ def make_policy(spec: str):
             raise ValueError(f"--policy: saved model {spec!r} does not exist")
         from .models import load_policy
 
-        return load_policy(p)
+        return load_policy(p, trust_code=trust_code)
     raise ValueError(f"--policy must be one of {', '.join(REFERENCE_POLICIES)} or a path to a saved model .zip, "
                      f"got {spec!r}")
 
@@ -183,6 +185,7 @@ def run_batch(
     seeds: Sequence[int],
     scenario_options: dict[str, Any] | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    observer: Any = None,
 ) -> tuple[list[dict[str, Any]], dict[str, Any]]:
     """Run one seeded episode per seed as the B = len(seeds) copies of one Simulator.
 
@@ -201,6 +204,8 @@ def run_batch(
         scenario_options: family options (e.g. ``n_aircraft``).
         env_kwargs: :class:`~nfair_env.config.EnvConfig` fields (and, as in
             ``nfair_env.parallel_env``, any further scenario options).
+        observer: optional ``observer(sim, policy)``, called after every ``policy.controls``
+            (before the step; ``nfair replay`` reads the history and the policy's overlay).
 
     Returns:
         (episodes, batch): per-seed records in seed order, each ``{"seed", "metrics",
@@ -234,6 +239,8 @@ def run_batch(
             break
         tr = sim.traffic
         c = policy.controls(tr, sb, **kw)
+        if observer is not None:
+            observer(sim, policy)
         a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
         a[~tr.active] = 0.0
         done |= sim.step(a).episode_over
@@ -264,6 +271,7 @@ def evaluate_seeds(
     mode: str = "auto",
     policy: Any = None,
     progress: Any = None,
+    trust_code: bool = False,
 ) -> tuple[list[dict[str, Any]], list[dict[str, Any]]]:
     """The one evaluator: per-seed episode records of ``policy_spec`` on ``scenario``.
 
@@ -274,6 +282,7 @@ def evaluate_seeds(
         mode: "auto" (batched if the policy is, else sequential), "batched" or "sequential".
         policy: an already made policy for the sequential path (default: make one).
         progress: a tqdm bar to advance by one per episode, or None.
+        trust_code: :func:`make_policy`'s.
 
     Returns:
         (episodes, batches): the records in seed order (:func:`run_episode`'s or
@@ -286,7 +295,7 @@ def evaluate_seeds(
 
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    policy = policy if policy is not None else make_policy(policy_spec)
+    policy = policy if policy is not None else make_policy(policy_spec, trust_code)
     batched = is_batched(policy) if mode == "auto" else mode == "batched"
     if batched and not is_batched(policy):
         raise ValueError(f"mode 'batched': policy {policy_spec!r} has no batched interface")
@@ -373,13 +382,15 @@ def evaluate(
     progress: bool = True,
     mode: str = "auto",
     dep: bool = True,
+    trust_code: bool = False,
 ) -> dict[str, Any]:
     """Run ``episodes`` seeded episodes (seeds seed, seed+1, ...) and summarise them.
 
     ``mode``: :func:`evaluate_seeds`'s (batched policies run as one batch by default).
     ``dep``: on flow traffic, also fly the same demand with ``direct`` and record each
-    episode's ``dep`` (:func:`add_dep`; 0 for ``direct`` itself).
-    Writes ``out_dir/results.json`` atomically (per-episode metrics, summary) if given.
+    episode's ``dep`` (:func:`add_dep`; 0 for ``direct`` itself). ``trust_code``: :func:`make_policy`'s.
+    Writes ``out_dir/results.json`` atomically (per-episode metrics, summary,
+    :func:`training.provenance.provenance`) if given.
     """
     from nfair_env.validation import require_int
 
@@ -387,7 +398,7 @@ def evaluate(
     require_int("seed", seed, min_value=0, max_value=2**32 - 1 - episodes)
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-    policy = make_policy(policy_spec)
+    policy = make_policy(policy_spec, trust_code)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
     _check_scenario(scenario, scenario_options)  # a bad scenario fails before the progress bar shows
     t0 = time.perf_counter()
@@ -416,6 +427,7 @@ def evaluate(
         "batched": bool(batches),
         "batches": batches,
         "wall_s": time.perf_counter() - t0,
+        "provenance": provenance(policy),
     }
     if out_dir is not None:
         write_json_atomic(Path(out_dir) / "results.json", result)
@@ -425,12 +437,14 @@ def evaluate(
 def evaluate_suite(
     policy_spec: str, suite: str, out_dir: str | Path | None = None, progress: bool = True,
     env_kwargs: dict[str, Any] | None = None, max_episodes: int | None = None, mode: str = "auto",
+    trust_code: bool = False,
 ) -> dict[str, Any]:
     """Evaluate on a named suite (:mod:`training.suites`): its scenarios and fixed seeds.
 
     Each suite entry is one :func:`evaluate_seeds` call (one batch for a batched policy).
     Writes ``out_dir/results.json`` (scenario = the suite name; each episode records its
-    scenario) if given. ``max_episodes`` truncates each entry's seed list (for quick looks).
+    scenario, and the provenance) if given. ``max_episodes`` truncates each entry's seed list
+    (for quick looks). ``trust_code``: :func:`make_policy`'s.
     """
     from .suites import get_suite
 
@@ -440,7 +454,7 @@ def evaluate_suite(
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     entries = get_suite(suite)
-    policy = make_policy(policy_spec)
+    policy = make_policy(policy_spec, trust_code)
     env_kwargs = {**policy_env_kwargs(policy), **(env_kwargs or {})}
     eps: list[dict[str, Any]] = []
     batches: list[dict[str, Any]] = []
@@ -449,7 +463,7 @@ def evaluate_suite(
     try:
         for k, entry in enumerate(entries):
             # a batched policy is made fresh per entry (its memory and counters cover one batch)
-            pol = policy if k == 0 or not is_batched(policy) else make_policy(policy_spec)
+            pol = policy if k == 0 or not is_batched(policy) else make_policy(policy_spec, trust_code)
             e_eps, e_batches = evaluate_seeds(policy_spec, entry.scenario, entry.seeds[: max_episodes or None],
                                               entry.scenario_options, {**entry.env_kwargs, **env_kwargs}, mode,
                                               policy=pol, progress=bar)
@@ -466,6 +480,7 @@ def evaluate_suite(
         "policy": policy_spec, "scenario": suite, "suite": [e.__dict__ | {"seeds": list(e.seeds)} for e in entries],
         "env_kwargs": env_kwargs or {}, "seeds": [0, len(eps) - 1], "summary": summarise(eps, batches),
         "episodes": eps, "batched": bool(batches), "batches": batches, "wall_s": time.perf_counter() - t0,
+        "provenance": provenance(policy),
     }
     if out_dir is not None:
         write_json_atomic(Path(out_dir) / "results.json", result)

@@ -23,7 +23,7 @@ from .law import NFControls, nf_controls
 from .options import NFOptions, NFParams
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from ..base import EnvView
 
 
 @dataclass
@@ -122,7 +122,7 @@ class NFPolicy:
             frame) when ``use_scenario_sensing``.
         radius: collision radius the NF keeps apart: "auto" (the aircraft radius for
             normalised scenarios; max(radius, sep_h / 2) for SI ones, so that
-            r_i + r_j = S_h: the protected zone, NF_SPEC §6.2), "collision" or "separation".
+            r_i + r_j = S_h: the protected zone, docs/design/nf.md §6.2), "collision" or "separation".
         use_scenario_sensing: take d_s from the scenario (``scenario.sensing_radius``, or the
             batch's ``sensing_radius``, which is the env config's when set).
         phi_rise_tol: tolerance of the Phi-rise counter.
@@ -249,7 +249,7 @@ class NFPolicy:
         """The :class:`NFFrame` of copy 0 (the env's scenario for the single-env API)."""
         return None if self.frames is None else self.frames.frames[0]
 
-    def reset(self, env: "NfairParallelEnv") -> None:
+    def reset(self, env: "EnvView") -> None:
         """Build the frame from ``env.scenario`` and clear the statistics.
 
         The sensing radius is the env's (``env.config.sensing_radius`` if set, else the
@@ -378,7 +378,7 @@ class NFPolicy:
             return self._last
         return self._last.take(np.flatnonzero(self._last_act.reshape(-1)))
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents (actions through the env's action map)."""
         traffic = env.traffic
         scenario = env.scenario

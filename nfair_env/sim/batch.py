@@ -129,17 +129,17 @@ def _norm3(v: np.ndarray) -> np.ndarray:
 
 def _seed_list(seed: int | Sequence[int] | None, k: int) -> list[int | None]:
     """Per-copy seeds for ``k`` copies from None, an int (s + b) or a sequence of k ints."""
+    from ..validation import SEED_RULE, InputError, require_seed
+
     if seed is None:
         return [None] * k
-    if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-        return [int(seed) + b for b in range(k)]
+    if not isinstance(seed, (list, tuple, range, np.ndarray)) or (isinstance(seed, np.ndarray) and seed.ndim == 0):
+        s = require_seed(seed.item() if isinstance(seed, np.ndarray) else seed)
+        return [s + b for b in range(k)]
     seeds = list(seed)
     if len(seeds) != k:
-        raise ValueError(f"seed must be None, an int or a sequence of {k} ints, got {len(seeds)} seeds")
-    for s in seeds:
-        if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
-            raise ValueError(f"every seed must be None or an integer >= 0, got {s!r}")
-    return [None if s is None else int(s) for s in seeds]
+        raise InputError("seed", f"seed must be {SEED_RULE}, got {len(seeds)} seeds for {k} copies")
+    return [require_seed(s) for s in seeds]
 
 
 class Simulator:
@@ -287,7 +287,9 @@ class Simulator:
             self.scenarios.max_steps[:] = int(max_steps)
 
     # ------------------------------------------------------------------ reset
-    def reset(self, seed: int | Sequence[int] | None = None, copies: Sequence[int] | np.ndarray | None = None) -> np.ndarray:
+    def reset(
+        self, seed: int | Sequence[int] | None = None, copies: Sequence[int] | np.ndarray | None = None
+    ) -> np.ndarray:
         """Start new episodes in ``copies`` (default: all) and return the observations of all copies.
 
         Args:
@@ -418,7 +420,8 @@ class Simulator:
         rel = self._rel
         self._rel = None
         return build_observations(
-            tr.pos, tr.heading, None if self.dense else tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, self._static_own,
+            tr.pos, tr.heading, None if self.dense else tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active,
+            self._static_own,
             sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
             self.config.n_neighbours, float(self.config.obs_clip), geometry=rel,
             pair_sh=self._pair_sh if self.dense else None, pair_sv=self._pair_sv if self.dense else None,
@@ -448,9 +451,11 @@ class Simulator:
             raise ValueError(f"actions must have shape ({self.num_envs}, {self.n_aircraft}, 3), got {a.shape}")
         if _cnz(np.isfinite(a)) != a.size:
             raise ValueError("actions must be finite (no NaN or inf)")
-        return self._step(a)
+        return self.step_validated(a)
 
-    def _step(self, a: np.ndarray) -> StepOutput:
+    def step_validated(self, a: np.ndarray) -> StepOutput:
+        """:meth:`step` for a view that has already checked its actions: (B, N, 3) float64,
+        finite (the view's own checks name its own arguments). The core's one public step."""
         reset_now = self._pending_reset.copy()
         stepping = None
         if _cnz(reset_now):
