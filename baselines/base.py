@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -30,6 +30,17 @@ class EnvView(Protocol):
     def config(self) -> EnvConfig: ...
 
     def agent_index(self, agent: str) -> int: ...
+
+
+def slot_limits(env: EnvView) -> Any:
+    """The per-slot limits (N,) of a single env's flying aircraft: the scenario's, or for timed
+    traffic (flows, whose scenario lists flights) the env's live slot rows (``env.slot_batch``)."""
+    if env.scenario.is_timed:
+        batch = getattr(env, "slot_batch", None)
+        if batch is None:
+            raise ValueError("flows (timed scenarios) need an env with slot_batch (the PettingZoo env)")
+        return batch.limits.row(0)
+    return env.scenario.limits
 
 
 @runtime_checkable

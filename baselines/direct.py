@@ -8,7 +8,7 @@ up to the limited flight-path angle toward the goal altitude. It ignores all oth
 from __future__ import annotations
 
 from types import SimpleNamespace
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,7 +17,7 @@ from nfair_env.scenarios.base import Scenario
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.state import TrafficState
 
-from .base import actions_dict
+from .base import actions_dict, slot_limits
 
 if TYPE_CHECKING:  # pragma: no cover
     from .base import EnvView
@@ -86,9 +86,9 @@ class DirectPolicy:
         """``{agent: action}`` for the live agents."""
         traffic = env.traffic
         substeps = int(getattr(getattr(env, "config", None), "substeps", 1) or 1)
-        sc = env.scenario
+        sc: Any = env.scenario
         if sc.is_timed:  # flows: the scenario lists flights; the slots' limits are the env's live rows
-            sc = SimpleNamespace(limits=env.slot_batch.limits.row(0), dt=sc.dt, target_radius=sc.target_radius,
+            sc = SimpleNamespace(limits=slot_limits(env), dt=sc.dt, target_radius=sc.target_radius,
                                  arrival_radius=sc.arrival_radius)
         c = self.controls(traffic, sc, sc.dt * substeps)
         actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], sc.limits)

@@ -54,7 +54,7 @@ from nfair_env.sim.kernels import BOUNDARY_TOL, on_vertical_boundary
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.units import SEP_H_ENROUTE_M
 
-from .base import actions_dict
+from .base import actions_dict, slot_limits
 from .direct import direct_guidance
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -888,8 +888,7 @@ class MVPPolicy:
             traffic.picture_pos, traffic.picture_vel = ts.picture_pos[None], ts.picture_vel[None]
         c = self.controls(traffic, self._env_batch, self._step_time)[0]
         self._env_steps += 1
-        lim = self._env_batch.limits.row(0) if env.scenario.is_timed else env.scenario.limits
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], lim)
+        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], slot_limits(env))
         actions[~np.asarray(ts.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)
 

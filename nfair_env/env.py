@@ -5,8 +5,8 @@ The only PettingZoo-aware module; it holds no physics, proximity, reward or metr
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping
-from typing import Any
+from collections.abc import Callable, Iterator, Mapping
+from typing import TYPE_CHECKING, Any
 
 import gymnasium
 import numpy as np
@@ -16,11 +16,14 @@ from pettingzoo import ParallelEnv
 from .config import EnvConfig
 from .metrics import EpisodeMetrics
 from .scenarios import Scenario
-from .sim.batch import OUTCOME_NAMES, Simulator
+from .sim.batch import OUTCOME_NAMES, Simulator, StepOutput
 from .sim.kernels import DENSE_MAX_N  # noqa: F401  (re-exported: the dense/sparse threshold)
 from .global_state import global_state_from, state_space
 from .state import TrafficState
 from .validation import InputError, require_action_values
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .sim.flights import _CopyLog
 
 
 def max_flights(template: Scenario) -> int:
@@ -32,7 +35,7 @@ def max_flights(template: Scenario) -> int:
     return int(template.n_aircraft)
 
 
-class _Spaces(Mapping):
+class _Spaces(Mapping[str, spaces.Box]):
     """{agent: space}, one instance per agent built on first use (flows have many possible agents).
 
     With ``seeded``, the space of the k-th possible agent is seeded k when built (flights join
@@ -40,14 +43,14 @@ class _Spaces(Mapping):
     envs sample equal actions for a flight that joins later).
     """
 
-    def __init__(self, agents: list[str], make: Any, seeded: bool = False) -> None:
+    def __init__(self, agents: list[str], make: Callable[[], spaces.Box], seeded: bool = False) -> None:
         self._agents = agents
         self._known = {a: k for k, a in enumerate(agents)}
         self._make = make
         self._seeded = seeded
-        self._built: dict[str, spaces.Space] = {}
+        self._built: dict[str, spaces.Box] = {}
 
-    def __getitem__(self, agent: str) -> spaces.Space:
+    def __getitem__(self, agent: str) -> spaces.Box:
         sp = self._built.get(agent)
         if sp is None:
             k = self._known.get(agent)
@@ -179,7 +182,7 @@ class NfairParallelEnv(ParallelEnv):
         self._over = True
         #: the :class:`~nfair_env.sim.batch.StepOutput` of the last :meth:`step_slots` (adapters read
         #: ``end_obs`` / ``flight`` from it)
-        self.last_step = None
+        self.last_step: StepOutput | None = None
         self.agents: list[str] = []
         self._ended_term = np.zeros(n, bool)
         self._ended_trunc = np.zeros(n, bool)
@@ -208,7 +211,7 @@ class NfairParallelEnv(ParallelEnv):
         if not self.timed:
             return i
         self._require_reset()
-        log = self.sim.flight_log.copies[0]
+        log = self._flights()
         slot = int(log.flight_slot[i]) if i < log.n_flights else -1
         if slot < 0:
             raise ValueError(f"flight {agent!r} has not entered this episode")
@@ -352,16 +355,24 @@ class NfairParallelEnv(ParallelEnv):
         return observations, rewards, terminations, truncations, infos
 
     # ------------------------------------------------------------------ flows (timed traffic)
+    def _flights(self) -> _CopyLog:
+        """The flight log of the current episode (flows only)."""
+        log = self.sim.flight_log
+        c = None if log is None else log.copies[0]
+        if c is None:
+            raise RuntimeError("no flight log: the scenario is not timed, or reset() was not called")
+        return c
+
     def _slots_of(self, agents: list[str]) -> list[int]:
         """Slot of each listed (flying) agent."""
         if not self.timed:
             return [self._index[a] for a in agents]
-        fs = self.sim.flight_log.copies[0].flight_slot
+        fs = self._flights().flight_slot
         return [int(fs[self._index[a]]) for a in agents]
 
     def _flying_flights(self) -> list[str]:
         """Names of the flights flying now, in flight order."""
-        sf = self.sim.flight_log.slot_flights(0)
+        sf = self._flights().slot_flight
         fl = np.sort(sf[np.flatnonzero(self.sim.traffic.active[0])])
         return [self.possible_agents[f] for f in fl.tolist()]
 
@@ -370,9 +381,9 @@ class NfairParallelEnv(ParallelEnv):
         if n_f > len(self.possible_agents):
             raise ValueError(f"this episode's demand holds {n_f} flights, more than the {len(self.possible_agents)} "
                              "possible agents of this env (FlowSpec.max_flights)")
-        sf = self.sim.flight_log.slot_flights(0)
+        sf = self._flights().slot_flight
         self.agents = self._flying_flights()
-        fs = self.sim.flight_log.copies[0].flight_slot
+        fs = self._flights().flight_slot
         observations, infos = {}, {}
         for a in self.agents:  # the flights airborne at t = 0
             f = self._index[a]
@@ -398,7 +409,7 @@ class NfairParallelEnv(ParallelEnv):
             infos[a] = {"flight": self._index[a], "slot": i, **slot_infos.get(i, {})}
         tr = self.sim.traffic
         new = np.flatnonzero(tr.active[0] & (tr.age[0] == 0))
-        sf = self.sim.flight_log.slot_flights(0)
+        sf = self._flights().slot_flight
         order = np.argsort(sf[new], kind="stable")
         entered = []
         for i in new[order].tolist():  # the flights that entered this step

@@ -115,11 +115,13 @@ def display_units(units: str) -> DisplayUnits:
 
 def _slot_zones(env: Any) -> tuple[np.ndarray, np.ndarray]:
     """(N,) horizontal and vertical zones per slot: the scenario's, or for timed traffic (flows,
-    whose scenario lists flights) the live slot rows of ``env.slot_batch``."""
+    whose scenario lists flights) the live slot rows of the env's simulator (copy ``env.b`` of a
+    :class:`~nfair_env.sim.view.CopyView`, else copy 0)."""
     sc = env.scenario
-    sb = getattr(env, "slot_batch", None)
-    if sc.is_timed and sb is not None:
-        return sb.sep_h[0], sb.sep_v[0]
+    sim = getattr(env, "sim", None)
+    if sc.is_timed and sim is not None:
+        b = int(getattr(env, "b", 0))
+        return sim.scenarios.sep_h[b], sim.scenarios.sep_v[b]
     return np.asarray(sc.sep_h), np.asarray(sc.sep_v)
 
 

@@ -159,8 +159,10 @@ class NfairVectorEnv:
 
 def flight_infos(sim: Simulator, out: Any) -> dict[str, np.ndarray]:
     """The flow infos of one step (:class:`NfairVectorEnv`'s docstring) from its ``StepOutput``."""
-    tr = sim.traffic
-    now = np.stack([sim.flight_log.slot_flights(b) for b in range(sim.num_envs)])
+    tr, log = sim.traffic, sim.flight_log
+    if log is None:
+        raise ValueError("flight infos need timed traffic (a flow)")
+    now = np.stack([log.slot_flights(b) for b in range(sim.num_envs)])
     now = np.where(tr.active, now, -1)
     ended = out.outcome > 0
     infos: dict[str, Any] = {

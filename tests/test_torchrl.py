@@ -312,3 +312,13 @@ def test_render_rgb_array():
     assert f0.shape == f1.shape == (120, 160, 3) and not np.array_equal(f0, f1)  # two different random copies
     with pytest.raises(ValueError, match="copy"):
         venv.render(copy=2)
+
+
+def test_flows_render_every_copy():
+    """Frames of flow traffic (the zones are the slots' live rows, not the scenario's flights)."""
+    from nfair_env.wrappers.torchrl import NfairTorchRLVectorEnv
+
+    venv = NfairTorchRLVectorEnv("flow", num_envs=2, seed=0, record_history=True, render_size=(120, 160), **FLOW)
+    venv.rollout(5, straight_policy, break_when_any_done=False)
+    f0, f1 = venv.render(copy=0), venv.render(copy=1)
+    assert f0.shape == f1.shape == (120, 160, 3) and not np.array_equal(f0, f1)

@@ -237,7 +237,8 @@ class NfairTorchRLEnv(EnvBase):
             out[GROUP]["info"] = _safety_info(zero, 1, zero, self.device)
         return self._td(out)
 
-    def _flow_out(self, obs: np.ndarray, mask: np.ndarray, over: bool) -> dict:
+    def _flow_out(self, obs: np.ndarray, mask: np.ndarray, over: bool, los: np.ndarray | None = None,
+                  outcome: np.ndarray | None = None) -> dict:
         """Flows: per-slot flags of this step only, root flags from the episode's end."""
         t, dev = torch.as_tensor, self.device
         term, trunc = self._term, self._trunc
@@ -248,6 +249,10 @@ class NfairTorchRLEnv(EnvBase):
         out["done"] = t([bool(over)], device=dev)
         out["terminated"] = t([bool(over and not trunc.any())], device=dev)
         out["truncated"] = t([bool(over and trunc.any())], device=dev)
+        if self.safety_info:
+            zero = np.zeros(self.n_agents)
+            out[GROUP]["info"] = _safety_info(zero if los is None else los, self.par_env.config.substeps,
+                                              zero if outcome is None else outcome, dev)
         if self.return_state:
             out["state"] = t(self.par_env.state(), device=dev)
         return out
@@ -293,14 +298,21 @@ class NfairTorchRLEnv(EnvBase):
         pe = self.par_env
         was = self._mask  # slots whose flight the policy saw
         act[~was] = 0.0
-        obs, rew, term, trunc, _ = pe.step_slots(act)
+        obs, rew, term, trunc, infos = pe.step_slots(act)
         ended = term | trunc
         active = pe.sim.traffic.active[0]
-        last = pe.last_step.last_obs()[0]
+        step = pe.last_step
+        last = obs if step is None else step.last_obs()[0]
         obs = np.where(ended[:, None], last, obs * active[:, None])
         self._term, self._trunc = term.copy(), trunc.copy()
         self._mask = active & ~ended  # a slot reused on the step it ended is shown next step
-        out = self._flow_out(obs, self._mask, pe.episode_over)
+        los, outcome = None, None
+        if self.safety_info:
+            outcome = np.zeros(self.n_agents, np.int64)
+            for i, inf in infos.items():  # bounded: the slots that ended on this step
+                outcome[i] = _OUTCOME_CODE[inf["outcome"]]
+            los = pe.sim.rewards.terms[0, :, TERM_INDEX["los"]]
+        out = self._flow_out(obs, self._mask, pe.episode_over, los, outcome)
         out[GROUP]["reward"] = torch.as_tensor((rew * was)[:, None], dtype=torch.float32, device=self.device)
         return self._td(out)
 
@@ -399,7 +411,7 @@ class NfairTorchRLVectorEnv(EnvBase):
         ended = term | trunc
         b, n = term.shape
         if self.timed:
-            return self._flow_out(obs)
+            return self._flow_out(obs, los, outcome)
         group = TensorDict({"observation": t(obs, device=dev), "mask": t(~ended, device=dev),
                             "done": t(ended[..., None].copy(), device=dev),
                             "terminated": t(term[..., None].copy(), device=dev),
@@ -439,7 +451,8 @@ class NfairTorchRLVectorEnv(EnvBase):
             obs = obs * self._mask[..., None]
         return self._out(obs)
 
-    def _flow_out(self, obs: np.ndarray) -> TensorDict:
+    def _flow_out(self, obs: np.ndarray, los: np.ndarray | None = None,
+                  outcome: np.ndarray | None = None) -> TensorDict:
         """Flows: per-slot flags of this step only, root flags from each copy's episode end."""
         t, dev = torch.as_tensor, self.device
         term, trunc, over = self._term, self._trunc, self._over[:, None]
@@ -449,6 +462,10 @@ class NfairTorchRLVectorEnv(EnvBase):
                             "done": t((term | trunc)[..., None].copy(), device=dev),
                             "terminated": t(term[..., None].copy(), device=dev),
                             "truncated": t(trunc[..., None].copy(), device=dev)}, batch_size=(b, n), device=dev)
+        if self.safety_info:
+            zero = np.zeros((b, n))
+            group["info"] = _safety_info(zero if los is None else los, self.venv.config.substeps,
+                                         zero if outcome is None else outcome, dev)
         out = {GROUP: group, "done": t(over.copy(), device=dev),
                "terminated": t(over & ~trunc.any(axis=1, keepdims=True), device=dev),
                "truncated": t(over & trunc.any(axis=1, keepdims=True), device=dev)}
@@ -488,7 +505,8 @@ class NfairTorchRLVectorEnv(EnvBase):
         self._term, self._trunc = term.copy(), trunc.copy()
         self._mask = active & ~ended  # a slot reused on the step it ended is shown next step
         self._over = self._over | info["episode_over"]
-        out = self._out(obs)
+        los = self.venv.sim.rewards.terms[..., TERM_INDEX["los"]] if self.safety_info else None
+        out = self._out(obs, los, info["outcome"])
         out.set((GROUP, "reward"), torch.as_tensor((rew * was)[..., None], dtype=torch.float32, device=self.device))
         return out
 
