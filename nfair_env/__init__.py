@@ -4,6 +4,10 @@
 >>> env = nfair_env.parallel_env(scenario="paper5")
 >>> obs, infos = env.reset(seed=0)
 >>> venv = nfair_env.vector_env("random_atc", num_envs=1024, n_aircraft=5)   # batched: (B, N, ...) arrays
+
+Versioned (PettingZoo's convention): ``from nfair_env import nfair_v0; nfair_v0.parallel_env(...)``.
+Single-agent Gymnasium ids, registered on import (:mod:`nfair_env.registration`):
+``gymnasium.make("nfair/Ownship-v0")``, ``gymnasium.make_vec("nfair/Ownship-v0", num_envs=64)``.
 """
 
 from __future__ import annotations
@@ -15,6 +19,7 @@ from .config import EnvConfig
 from .env import NfairParallelEnv
 from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario
 from .sim import Simulator
+from .registration import register_envs
 from .vector import NfairVectorEnv
 
 __version__ = "0.1.0"
@@ -86,6 +91,8 @@ def env(**kwargs: Any):
 
     return parallel_to_aec(parallel_env(**kwargs))
 
+
+register_envs()  # Gymnasium ids with entry-point strings (nothing heavy is imported)
 
 __all__ = ["EnvConfig", "NfairParallelEnv", "NfairVectorEnv", "Scenario", "Simulator", "env", "list_scenarios",
            "load_scenario", "make_scenario", "parallel_env", "raw_env", "vector_env", "__version__"]

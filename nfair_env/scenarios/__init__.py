@@ -2,7 +2,8 @@
 
 Registered names (``list_scenarios()``): ``paper5``, ``head_on``, ``crossing``, ``circle``,
 ``random`` in the paper's normalised frame, and ``head_on_atc``, ``crossing_atc``,
-``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft). ``make_scenario`` also
+``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft), and ``ownship_encounters``
+(ATC units: intruders on collision courses with slot 0, :mod:`.ownship`). ``make_scenario`` also
 accepts a path to a JSON file (see :mod:`nfair_env.scenarios.io`) or a :class:`Scenario`.
 :func:`to_bluesky` / :func:`from_bluesky` convert to and from BlueSky ``.scn`` files
 (:mod:`nfair_env.scenarios.bluesky`).
@@ -24,6 +25,7 @@ from .bluesky import from_bluesky, to_bluesky
 from .circle import circle
 from .encounters import crossing, head_on
 from .io import load_scenario, save_scenario, scenario_from_dict
+from .ownship import ownship_encounters
 from .paper import paper5
 from .random_traffic import random_traffic
 
@@ -89,6 +91,7 @@ register_scenario("head_on_atc", _atc(head_on))
 register_scenario("crossing_atc", _atc(crossing))
 register_scenario("circle_atc", _atc(circle))
 register_scenario("random_atc", _atc(random_traffic))
+register_scenario("ownship_encounters", ownship_encounters)
 
 __all__ = [
     "AircraftLimits", "Scenario", "Workspace", "from_bluesky", "list_scenarios", "load_scenario", "make_scenario",

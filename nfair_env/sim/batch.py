@@ -283,6 +283,22 @@ class Simulator:
         self._is_reset = True
         return self.observe()
 
+    def schedule_reset(self, copies: Sequence[int] | np.ndarray) -> None:
+        """Reset ``copies`` at the start of the next :meth:`step` instead of stepping them.
+
+        This is the ``"next_step"`` autoreset for episodes that a view ends itself (e.g. the
+        single-agent ownship env ends a copy's episode when its ownship ends, while its
+        traffic may still fly): the next step resets those copies (continuing their
+        generators), ignores their actions, and returns their new episode's first
+        observation with reward 0 and ``terminated = truncated = False``
+        (``StepOutput.reset_now`` marks them).
+
+        Args:
+            copies: indices or a (B,) bool mask.
+        """
+        self.require_reset()
+        self._pending_reset[self._copy_indices(copies)] = True
+
     def _copy_indices(self, copies) -> np.ndarray:
         if copies is None:
             return np.arange(self.num_envs)
