@@ -42,6 +42,7 @@ BlueSky's ``resumenav`` logic for when to stop (see the class docstring). It is 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -428,6 +429,34 @@ def _offset_copies(p: np.ndarray, v: np.ndarray, cb: np.ndarray, b: int, sep_h: 
     return out
 
 
+#: Up to this many slots per copy, :meth:`MVPPolicy._detect` tests the pairs within each copy
+#: directly (``detect(candidates=...)``) instead of one spatial index over all copies.
+COPY_PAIRS_MAX_N = 32
+
+
+@functools.lru_cache(maxsize=16)
+def _all_copy_pairs(b: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(B N (N - 1) / 2,) global slot indices (b N + i, b N + j), i < j, of every pair within a copy (read-only)."""
+    ti, tj = np.triu_indices(n, 1)
+    base = (np.arange(b, dtype=np.int64) * n)[:, None]
+    gi, gj = (base + ti).reshape(-1), (base + tj).reshape(-1)
+    gi.setflags(write=False)
+    gj.setflags(write=False)
+    return gi, gj
+
+
+def _copy_pairs(active: np.ndarray, b: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) pairs within each copy among the active slots, as indices into ``flatnonzero(active)``, sorted.
+
+    Args:
+        active: (B * N,) bool, slot b * N + k of copy b.
+    """
+    gi, gj = _all_copy_pairs(b, n)
+    ok = active[gi] & active[gj]
+    rank = np.cumsum(active) - 1  # position of a slot among the active ones
+    return rank[gi[ok]], rank[gj[ok]]
+
+
 def _sensed(outs: list, pos: np.ndarray, intruder_pos: np.ndarray, sens_b: np.ndarray, copy_of: np.ndarray,
             empty: tuple) -> tuple:
     """The detection passes' (gi, gj, tcpa, tLOS) joined, kept where the intruder (as seen:
@@ -640,9 +669,16 @@ class MVPPolicy:
         p = pos[idx]
         v = vel[idx]
         cb = copy_of[idx]
+        floors = dict(dv2_floor=1e-6, dvs_floor=1e-6) if si else {}
+        n = active.shape[0] // b
+        if b > 1 and n <= COPY_PAIRS_MAX_N and np.all(look_b == look_b[0]):
+            # few slots per copy: the pairs within each copy are the candidates (no index, no offsets)
+            det = detect(p, v, sep_h[idx], sep_v[idx], float(look_b[0]), candidates=_copy_pairs(active, b, n),
+                         **floors)
+            outs = [(idx[det.conflict_pairs[:, 0]], idx[det.conflict_pairs[:, 1]], det.tcpa, det.t_in)]
+            return _sensed(outs if det.n_conflicts else [], pos, pos, sens_b, copy_of, empty)
         if b > 1:
             p = _offset_copies(p, v, cb, b, sep_h, look_b)
-        floors = dict(dv2_floor=1e-6, dvs_floor=1e-6) if si else {}
         outs = []
         for look in np.unique(look_b):  # one pass in the usual case of a common lookahead
             sel = np.flatnonzero(look_b[cb] == look) if look_b.shape[0] > 1 and not np.all(look_b == look) else None

@@ -264,6 +264,7 @@ def detect(
     dv2_floor: float | None = None,
     dvs_floor: float | None = None,
     method: str = "auto",
+    candidates: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> ConflictResult:
     """State-based conflict and loss-of-separation detection (BlueSky ``StateBased``).
 
@@ -283,6 +284,11 @@ def detect(
             ``1e-7 * min(sep_v) / lookahead``; BlueSky uses ``1e-6`` (m/s).
         method: "auto" (dense for N <= ``DENSE_MAX_N``, else k-d tree), "dense" (all
             N (N - 1) / 2 pairs) or "tree". All give identical results.
+        candidates: optional (i, j), two (K,) integer arrays of candidate pairs with
+            0 <= i < j < N: only these pairs are tested (``method`` is then unused). For
+            points of several independent copies (e.g. the pairs within each copy of a
+            batch), where the spatial index over all points would be wasted work; each
+            pair's result is bit-identical to a detection over its copy alone.
 
     Returns:
         A :class:`ConflictResult`; empty arrays have shapes (0, 2) and (0,).
@@ -313,8 +319,12 @@ def detect(
     p = np.ascontiguousarray(pos.T)
     v = np.ascontiguousarray(vel.T)
 
-    dense = method == "dense" or (method == "auto" and n <= DENSE_MAX_N)
-    if dense:
+    dense = candidates is None and (method == "dense" or (method == "auto" and n <= DENSE_MAX_N))
+    if candidates is not None:
+        i, j = (np.asarray(c, dtype=np.int64).reshape(-1) for c in candidates)
+        if i.shape != j.shape or (i.size and (i.min() < 0 or j.max() >= n or np.any(i >= j))):
+            raise ValueError(f"candidates must be two equally long integer arrays with 0 <= i < j < {n}")
+    elif dense:
         i, j = _triu(n)
     else:
         # Conservative pruning on the midpoints m = p + v T / 2 of the horizontal lookahead

@@ -573,3 +573,27 @@ def test_detect_matches_sampled_motion(seed):
             assert hi - lo < 2 * dt
         else:
             assert first[p] == pytest.approx(lo, abs=dt + 1e-9)
+
+
+def test_detect_on_candidate_pairs_equals_detect_per_group():
+    """``candidates`` = the pairs within each of two groups of points: the results are the
+    per-group detections' (bit for bit), in global indices, whatever lies between the groups."""
+    from nfair_env.conflicts import detect
+
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-20000, 20000, (10, 3)) * np.array([1, 1, 0.02])
+    vel = rng.uniform(-250, 250, (10, 3)) * np.array([1, 1, 0.01])
+    groups = [np.arange(0, 6), np.arange(6, 10)]
+    ii, jj = zip(*[np.triu_indices(g.size, 1) for g in groups])
+    cand = (np.concatenate([g[i] for g, i in zip(groups, ii)]), np.concatenate([g[j] for g, j in zip(groups, jj)]))
+    got = detect(pos, vel, 9260.0, 304.8, 300.0, candidates=cand)
+    want_pairs, want_tcpa = [], []
+    for g in groups:
+        r = detect(pos[g], vel[g], 9260.0, 304.8, 300.0)
+        want_pairs.append(g[r.conflict_pairs])
+        want_tcpa.append(r.tcpa)
+    assert got.n_conflicts > 0
+    np.testing.assert_array_equal(got.conflict_pairs, np.concatenate(want_pairs))
+    np.testing.assert_array_equal(got.tcpa, np.concatenate(want_tcpa))
+    with pytest.raises(ValueError, match="candidates"):
+        detect(pos, vel, 9260.0, 304.8, 300.0, candidates=(np.array([2]), np.array([1])))

@@ -448,3 +448,26 @@ def test_dv_scale_scales_each_aircrafts_resolution():
     np.testing.assert_allclose((newf - v)[upd], f.reshape(-1, 1)[upd] * (new1 - v)[upd], atol=1e-6)
     with pytest.raises(ValueError, match="dv_scale"):
         MVPPolicy().controls(tr, sb, dv_scale=-f)
+
+
+def test_batched_controls_equal_each_copy_alone_bit_for_bit():
+    """Few slots per copy: the pairs within each copy are tested directly, so copy b of a
+    batch gets exactly the controls it gets alone (no offsets, no rounding difference)."""
+    from nfair_env.sim import Simulator
+
+    sim = Simulator("ownship_encounters", 4, None, {"n_intruders": 4})
+    sim.reset(seed=0)
+    pol = MVPPolicy()
+    alone = [MVPPolicy() for _ in range(4)]
+    singles = [Simulator("ownship_encounters", 1, None, {"n_intruders": 4}) for _ in range(4)]
+    for b, s in enumerate(singles):
+        s.reset(seed=b)
+    from nfair_env.dynamics import controls_to_actions
+
+    for _ in range(60):
+        c = pol.controls(sim.traffic, sim.scenarios)
+        for b, s in enumerate(singles):
+            np.testing.assert_array_equal(c[b], alone[b].controls(s.traffic, s.scenarios)[0])
+            s.step(controls_to_actions(c[b:b + 1, :, 0], c[b:b + 1, :, 1], c[b:b + 1, :, 2], s.scenarios.limits))
+        sim.step(controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sim.scenarios.limits))
+    assert pol.stats.conflict_pair_steps > 0

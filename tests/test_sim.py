@@ -300,3 +300,26 @@ def test_direct_policy_dead_beats_over_the_held_time():
     np.testing.assert_array_equal(a_batch, a_env)
     c1 = pol.controls(venv.traffic, venv.scenarios, hold_time=venv.scenarios.dt)[0]
     assert np.all(np.abs(c1[:, 2]) >= np.abs(c[:, 2]))  # a 1-dt horizon turns at least as hard
+
+
+def test_next_step_reset_keeps_the_new_episodes_initial_controls():
+    """The step that autoresets a copy returns its new episode's first state, controls included
+    (u = u_desired, w = omega = 0), exactly as reset() leaves it; the other copies step on."""
+    import nfair_env
+    from nfair_env.sim import Simulator
+
+    sim = Simulator("random_atc", 2, nfair_env.EnvConfig(max_steps=3), {"n_aircraft": 3})
+    sim.reset(seed=0)
+    for _ in range(2):
+        sim.step(np.zeros((2, 3, 3)))
+    sim.schedule_reset([1])
+    out = sim.step(np.ones((2, 3, 3)))  # copy 1 resets instead of stepping
+    assert out.reset_now.tolist() == [False, True]
+    np.testing.assert_array_equal(sim.traffic.u[1], sim.scenarios.limits.u_desired[1])
+    assert not sim.traffic.w[1].any() and not sim.traffic.omega[1].any()
+    np.testing.assert_array_equal(sim.traffic.u[0], sim.scenarios.limits.u_max[0])  # copy 0 flew the action
+    fresh = Simulator("random_atc", 2, nfair_env.EnvConfig(max_steps=3), {"n_aircraft": 3})
+    fresh.reset(seed=0)
+    fresh._install(1, sim.scenarios.scenarios[1])
+    fresh._start_episodes(np.array([1]))
+    np.testing.assert_array_equal(out.obs[1], fresh.observe()[1])

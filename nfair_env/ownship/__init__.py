@@ -12,5 +12,5 @@ from .core import TRAFFIC_POLICIES, OwnshipCore, OwnshipStep, make_traffic_polic
 from .env import DEFAULT_SCENARIO, OwnshipEnv
 from .vector import OwnshipVectorEnv
 
-__all__ = ["DEFAULT_SCENARIO", "OwnshipCore", "OwnshipEnv", "OwnshipStep", "OwnshipVectorEnv", "TRAFFIC_POLICIES",
+__all__ = ["DEFAULT_SCENARIO", "TRAFFIC_POLICIES", "OwnshipCore", "OwnshipEnv", "OwnshipStep", "OwnshipVectorEnv",
            "make_traffic_policy"]

@@ -35,8 +35,9 @@ class OwnshipVectorEnv(VectorEnv):
     truncations (B,) bool, infos``. Autoreset: ``AutoresetMode.NEXT_STEP`` (the step after a
     copy's ownship ended resets that copy, ignores its action and returns its new first
     observation, reward 0, no termination). ``infos``: ``outcome`` (B,) int64 and ``los``
-    (B,) bool, with the masks ``_outcome`` / ``_los`` (False for copies reset on this step),
-    as :class:`gymnasium.vector.SyncVectorEnv` gathers the single env's infos.
+    (B,) bool, with the masks ``_outcome`` / ``_los`` (False for copies reset on this step;
+    no keys when every copy was), as :class:`gymnasium.vector.SyncVectorEnv` gathers the
+    single env's infos.
 
     Seeding: ``reset(seed=s)`` seeds copy b with ``s + b`` (``reset(seed=[s_0, ...])``: ``s_b``),
     so copy b is the single env reset with that seed.
@@ -82,8 +83,9 @@ class OwnshipVectorEnv(VectorEnv):
         """Step every copy -> (obs, rewards, terminations, truncations, infos); see the class docstring."""
         out = self.core.step(actions)
         shown = ~out.reset_now
-        infos = {"outcome": out.outcome.astype(np.int64), "_outcome": shown.copy(), "los": out.los,
-                 "_los": shown.copy()}
+        infos: dict[str, np.ndarray] = {}
+        if np.count_nonzero(shown):  # SyncVectorEnv's layout: no key when every copy was reset
+            infos = {"outcome": out.outcome.astype(np.int64), "_outcome": shown, "los": out.los, "_los": shown.copy()}
         return out.obs, out.reward, out.terminated, out.truncated, infos
 
     def close_extras(self, **kwargs: Any) -> None:

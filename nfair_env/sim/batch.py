@@ -468,6 +468,9 @@ class Simulator:
         u, alpha, om = phys[..., 0], phys[..., 1], phys[..., 2]
         w = np.tan(alpha)
         w *= np.abs(u)
+        if stepping is not None:  # copies reset at the start of this step keep their initial controls
+            held = ~stepping[:, None]
+            u, w, om = np.where(held, tr.u, u), np.where(held, tr.w, w), np.where(held, tr.omega, om)
         tr.u, tr.w, tr.omega = u, w, om
         # ---- what the held controls fix for the whole step
         dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
