@@ -479,7 +479,10 @@ class MVPPolicy:
        and only between aircraft within ``sensing_range`` (3D) of each other; the copies are
        flattened into one :func:`~nfair_env.conflicts.detect` call (k-d tree above
        ``DENSE_MAX_N``) with copy b's positions offset on a grid far enough apart that no
-       pair across copies can be a candidate (copy 0 is not moved).
+       pair across copies can be a candidate (copy 0 is not moved). With at most
+       ``COPY_PAIRS_MAX_N`` slots per copy and one lookahead, the pairs within each copy are
+       the candidates instead (``detect(candidates=...)``: no index, no offsets, so copy b
+       gets bit for bit the controls it gets alone).
     2. **Resolution** (BlueSky ``MVP.resolve``, only in copies with a conflict pair): every
        aircraft of the copy gets the command ``v + dv`` (horizontal: track and speed, vertical
        speed kept; 3D: all three, with the target altitude ``z + v_z' t_V``); aircraft whose dv

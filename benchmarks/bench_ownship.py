@@ -8,7 +8,8 @@ one step = the traffic policy's batched controls + the simulator's step of every
 copies whose ownship ended. Then the single env (``gym.make``, with Gymnasium's default
 wrappers) and, for scale, ``SyncVectorEnv`` over it, and the simulator alone (no traffic
 policy: random actions for all N slots, ``nfair_env.vector_env``) at the same B x N, to read
-the numbers against the machine's load. Best of ``--repeats`` runs of ``--steps`` steps.
+the numbers against the machine's load. Best of ``--repeats`` runs of ``--steps`` steps, in
+wall time and in this process's CPU time (what the step costs with a core to itself).
 
     python benchmarks/bench_ownship.py [--quick] [--steps 200] [--repeats 3]
 """
@@ -29,32 +30,37 @@ import gymnasium as gym  # noqa: E402
 import nfair_env  # noqa: E402  (its import registers nfair/Ownship-v0)
 
 
-def _time(step, pool, steps: int, repeats: int) -> float:
-    """Best wall time (s) of ``repeats`` runs of ``steps`` calls ``step(pool[t % len(pool)])``."""
+def _time(step, pool, steps: int, repeats: int) -> tuple[float, float]:
+    """Best (wall, CPU) times (s) of ``repeats`` runs of ``steps`` calls ``step(pool[t % len(pool)])``.
+
+    The CPU time (``time.process_time``, this process only) is what a run takes when it has a
+    core to itself; on a shared, loaded machine the wall time is longer.
+    """
     for k in range(3):  # warm-up
         step(pool[k % len(pool)])
-    best = np.inf
+    best, best_cpu = np.inf, np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for t in range(steps):
             step(pool[t % len(pool)])
-        best = min(best, time.perf_counter() - t0)
-    return best
+        best, best_cpu = min(best, time.perf_counter() - t0), min(best_cpu, time.process_time() - c0)
+    return best, best_cpu
 
 
-def bench_vector(traffic: str, b: int, n: int, steps: int, repeats: int, mode: str = "vector_entry_point") -> float:
-    """Seconds per vector step of ``make_vec`` at B x N."""
+def bench_vector(traffic: str, b: int, n: int, steps: int, repeats: int, mode: str = "vector_entry_point"
+                 ) -> tuple[float, float]:
+    """(wall, CPU) seconds per vector step of ``make_vec`` at B x N."""
     envs = gym.make_vec("nfair/Ownship-v0", num_envs=b, vectorization_mode=mode, traffic_policy=traffic,
                         n_intruders=n - 1)
     envs.reset(seed=0)
     pool = np.random.default_rng(0).uniform(-1, 1, (16, b, 3)).astype(np.float32)
-    best = _time(envs.step, pool, steps, repeats)
+    wall, cpu = _time(envs.step, pool, steps, repeats)
     envs.close()
-    return best / steps
+    return wall / steps, cpu / steps
 
 
-def bench_single(traffic: str, n: int, steps: int, repeats: int) -> float:
-    """Seconds per step of ``gym.make`` (OrderEnforcing + PassiveEnvChecker), resetting when the ownship ends."""
+def bench_single(traffic: str, n: int, steps: int, repeats: int) -> tuple[float, float]:
+    """(wall, CPU) seconds per step of ``gym.make`` (OrderEnforcing + PassiveEnvChecker), resetting when the ownship ends."""
     env = gym.make("nfair/Ownship-v0", traffic_policy=traffic, n_intruders=n - 1)
     env.reset(seed=0)
     pool = np.random.default_rng(0).uniform(-1, 1, (16, 3)).astype(np.float32)
@@ -63,16 +69,17 @@ def bench_single(traffic: str, n: int, steps: int, repeats: int) -> float:
         if any(env.step(a)[2:4]):
             env.reset()
 
-    best = _time(step, pool, steps, repeats)
-    return best / steps
+    wall, cpu = _time(step, pool, steps, repeats)
+    return wall / steps, cpu / steps
 
 
-def bench_sim(b: int, n: int, steps: int, repeats: int) -> float:
-    """Seconds per step of the simulator alone (``nfair_env.vector_env``, random actions for every slot)."""
+def bench_sim(b: int, n: int, steps: int, repeats: int) -> tuple[float, float]:
+    """(wall, CPU) seconds per step of the simulator alone (``nfair_env.vector_env``, random actions for every slot)."""
     venv = nfair_env.vector_env("ownship_encounters", num_envs=b, n_intruders=n - 1)
     venv.reset(seed=0)
     pool = np.random.default_rng(0).uniform(-1, 1, (16, b, n, 3)).astype(np.float32)
-    return _time(venv.step, pool, steps, repeats) / steps
+    wall, cpu = _time(venv.step, pool, steps, repeats)
+    return wall / steps, cpu / steps
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -83,7 +90,7 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     steps, repeats = (50, 2) if args.quick else (args.steps, args.repeats)
     sizes = [(64, 5)] if args.quick else [(1, 5), (64, 5), (256, 5), (1024, 5), (64, 20)]
-    rows: list[tuple[str, str, int, int, float]] = []
+    rows: list[tuple[str, str, int, int, tuple[float, float]]] = []
     for traffic in ("mvp", "direct", "nf-aircraft"):
         for b, n in sizes:
             rows.append(("vector_entry_point", traffic, b, n, bench_vector(traffic, b, n, steps, repeats)))
@@ -92,13 +99,12 @@ def main(argv: list[str] | None = None) -> None:
         rows.append(("SyncVectorEnv", "mvp", 64, 5, bench_vector("mvp", 64, 5, max(10, steps // 10), repeats, "sync")))
     for b, n in sizes:
         rows.append(("simulator alone", "(none)", b, n, bench_sim(b, n, steps, repeats)))
-    print(f"{'env':<20} {'traffic':<12} {'copies x aircraft':>18} {'ownship-steps/s':>16} {'ms / step':>10}")
-    for env, traffic, b, n, sec in rows:
-        rate = b / sec
-        label = f"{b} x {n}"
-        note = f"   (agent-steps/s: {b * n / sec:,.0f})" if env == "simulator alone" else ""
-        print(f"{env:<20} {traffic:<12} {label:>18} {rate:>16,.0f} {sec * 1e3:>10.3f}{note}")
-
+    print(f"{'env':<20} {'traffic':<12} {'copies x aircraft':>18} {'ownship-steps/s':>16} {'ms / step':>10} "
+          f"{'CPU ms / step':>14} {'steps/s (CPU)':>14}")
+    for env, traffic, b, n, (wall, cpu) in rows:
+        note = f"   (agent-steps/s: {b * n / wall:,.0f})" if env == "simulator alone" else ""
+        print(f"{env:<20} {traffic:<12} {f'{b} x {n}':>18} {b / wall:>16,.0f} {wall * 1e3:>10.3f} {cpu * 1e3:>14.3f} "
+              f"{b / cpu:>14,.0f}{note}")
 
 if __name__ == "__main__":
     main()

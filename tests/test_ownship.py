@@ -94,6 +94,11 @@ def test_spaces_and_ownship_row():
         assert r == pytest.approx(float(u.sim.rewards.total()[0, 0]))
 
 
+def test_observation_size_follows_n_neighbours():
+    env = OwnshipEnv(traffic_policy="direct", n_neighbours=2)
+    assert env.observation_space.shape == (13 + 8 * 2,) and env.reset(seed=0)[0].shape == (29,)
+
+
 def test_chosen_ownship_slot():
     env = OwnshipEnv("random_atc", traffic_policy="direct", ownship=2, n_aircraft=4)
     obs, _ = env.reset(seed=1)

@@ -53,7 +53,7 @@ class OwnshipEnv(gymnasium.Env):
       ``traffic_sees_ownship=True`` lets it see and avoid the ownship too.
     * **Observation**: ``Box(-obs_clip, obs_clip, (obs_dim,), float32)``, the ownship's row of
       the simulator's observations (own state and goal, then the ``n_neighbours`` nearest
-      aircraft; layout: :mod:`nfair_env.observations`); ``obs_dim = 12 + 7 n_neighbours``
+      aircraft; layout: :mod:`nfair_env.observations`); ``obs_dim = 13 + 8 n_neighbours``
       with the default config.
     * **Action**: ``Box(-1, 1, (3,), float32)`` = [speed, flight-path angle, turn rate] through
       the env's action map (0 = desired speed, level, straight; finite values outside the
