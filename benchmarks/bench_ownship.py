@@ -89,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--quick", action="store_true", help="64 x 5 only, fewer steps")
     args = ap.parse_args(argv)
     steps, repeats = (50, 2) if args.quick else (args.steps, args.repeats)
-    sizes = [(64, 5)] if args.quick else [(1, 5), (64, 5), (256, 5), (1024, 5), (64, 20)]
+    sizes = [(64, 5)] if args.quick else [(1, 5), (64, 5), (256, 5), (1024, 5), (64, 10)]
     rows: list[tuple[str, str, int, int, tuple[float, float]]] = []
     for traffic in ("mvp", "direct", "nf-aircraft"):
         for b, n in sizes:

@@ -112,10 +112,12 @@ def clip_controls(
         (u, w, omega) clipped: u to [u_min, u_max], omega to +/- omega_max, then
         w to [tan(alpha_D)|u|, tan(alpha_C)|u|].
     """
-    u = np.clip(u, limits.u_min, limits.u_max)
-    omega = np.clip(omega, -limits.omega_max, limits.omega_max)
+    # np.minimum(np.maximum(x, lo), hi) is np.clip's own definition, without its Python-level
+    # dispatch (a noticeable share of a batched step at small B x N)
+    u = np.minimum(np.maximum(u, limits.u_min), limits.u_max)
+    omega = np.minimum(np.maximum(omega, -limits.omega_max), limits.omega_max)
     au = np.abs(u)
-    w = np.clip(w, limits.tan_descent * au, limits.tan_climb * au)
+    w = np.minimum(np.maximum(w, limits.tan_descent * au), limits.tan_climb * au)
     return u, w, omega
 
 
@@ -167,7 +169,7 @@ def controls_to_actions(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits:
     alpha = np.arctan2(w, np.where(au > 0, au, 1.0)) * (au > 0)
     a1 = np.where(alpha >= 0, alpha / limits.climb_limit, alpha / -limits.descent_limit)
     a2 = omega / limits.omega_max
-    return np.clip(np.stack([a0, a1, a2], axis=-1), -1.0, 1.0).astype(np.float32)
+    return np.minimum(np.maximum(np.stack([a0, a1, a2], axis=-1), -1.0), 1.0).astype(np.float32)
 
 
 def flight_path_angle(u: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -18,6 +18,9 @@ Geometry (all aircraft level at FL300, speed V = u_desired = 230 m/s, route leng
   L/2 beyond c along its track;
 * a draw is rejected (bounded: MAX_TRIES per intruder) when the intruder would start within
   ``min_start_sep`` normalised separations of the ownship or of an intruder already placed.
+  The starts all lie within about V tcpa_max of the ownship's early route, so the defaults
+  hold up to about 15 intruders (40 of 40 seeds placed 15; 19 fails for some seeds): for
+  more, widen the tcpa range or lower ``min_start_sep``.
 
 The workspace is a cylinder about the origin of radius L/2 + max(V tcpa_max, L/2) + sep_h +
 10 NM (it holds every start and goal by construction), FL100-FL450.
