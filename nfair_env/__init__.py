@@ -15,7 +15,7 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any
 
-from .config import EnvConfig
+from .config import EnvConfig, split_kwargs
 from .env import NfairParallelEnv
 from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario
 from .sim import Simulator
@@ -51,20 +51,6 @@ def parallel_env(
     return NfairParallelEnv(scenario, config or EnvConfig(**cfg_kw), render_mode, scenario_options=kwargs)
 
 
-def split_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split keyword arguments into EnvConfig fields and scenario options.
-
-    ``max_cycles`` (PettingZoo's name for the step limit) becomes ``max_steps``.
-    """
-    kwargs = dict(kwargs)
-    if "max_cycles" in kwargs:
-        if "max_steps" in kwargs:
-            raise ValueError("give either max_cycles or max_steps (the same limit), not both")
-        kwargs["max_steps"] = kwargs.pop("max_cycles")
-    cfg = {k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS}
-    return cfg, {k: v for k, v in kwargs.items() if k not in _CONFIG_FIELDS}
-
-
 def vector_env(
     scenario: str | Scenario = "paper5", num_envs: int = 1, config: EnvConfig | None = None,
     autoreset_mode: str = "next_step", **kwargs: Any
@@ -96,3 +82,12 @@ register_envs()  # Gymnasium ids with entry-point strings (nothing heavy is impo
 
 __all__ = ["EnvConfig", "NfairParallelEnv", "NfairVectorEnv", "Scenario", "Simulator", "env", "list_scenarios",
            "load_scenario", "make_scenario", "parallel_env", "raw_env", "vector_env", "__version__"]
+
+
+def __getattr__(name: str) -> Any:
+    """Lazy submodules: ``nfair_env.replay`` works after a plain ``import nfair_env``."""
+    if name == "replay":
+        import importlib
+
+        return importlib.import_module(".replay", __name__)
+    raise AttributeError(f"module 'nfair_env' has no attribute {name!r}")

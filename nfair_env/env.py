@@ -124,7 +124,8 @@ class NfairParallelEnv(ParallelEnv):
         try:
             return self._index[agent]
         except KeyError:
-            raise ValueError(f"unknown agent {agent!r}; agents are aircraft_0 ... aircraft_{len(self._index) - 1}") from None
+            last = len(self._index) - 1
+            raise ValueError(f"unknown agent {agent!r}; agents are aircraft_0 ... aircraft_{last}") from None
 
     # ------------------------------------------------------------------ state
     @property
@@ -213,12 +214,13 @@ class NfairParallelEnv(ParallelEnv):
             stacked = np.asarray(rows, dtype=np.float64).reshape(len(live), 3)
         if np.count_nonzero(np.isfinite(stacked)) != stacked.size:
             bad = next(a for a, r in zip(live, stacked) if not np.isfinite(r).all())
-            raise InputError(f"action of {bad}", f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}")
+            msg = f"action of {bad} must be finite (no NaN or inf), got {actions[bad]!r}"
+            raise InputError(f"action of {bad}", msg)
         if len(idx) == self.n_slots:
             arr[0] = stacked
         else:
             arr[0, idx] = stacked
-        out = self.sim._step(arr)
+        out = self.sim.step_validated(arr)
         if keep:
             return self._fixed_count_dicts(listed, out)
         obs, rew = out.obs[0], out.rewards[0].tolist()
@@ -246,7 +248,8 @@ class NfairParallelEnv(ParallelEnv):
         infos: dict[int, dict] = {}
         ended = np.flatnonzero(out.outcome[0])
         for i in ended.tolist():  # only the slots that end this step
-            infos[i] = {"outcome": OUTCOME_NAMES[int(out.outcome[0, i])], "reward_terms": self.sim.reward_breakdown(0, i)}
+            outcome = OUTCOME_NAMES[int(out.outcome[0, i])]
+            infos[i] = {"outcome": outcome, "reward_terms": self.sim.reward_breakdown(0, i)}
         if 0 in out.episode_metrics:
             em = out.episode_metrics[0].to_dict()
             for i in ended.tolist():
@@ -313,7 +316,7 @@ class NfairParallelEnv(ParallelEnv):
             raise ValueError("actions must be finite (no NaN or inf)")
         if not self.sim.traffic.active[0].any():
             raise RuntimeError("the episode is over: call reset()")
-        out = self.sim._step(a[None])
+        out = self.sim.step_validated(a[None])
         infos = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
         self._update_agents(out.terminated[0], out.truncated[0])
         return out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0], infos

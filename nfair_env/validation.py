@@ -148,6 +148,23 @@ def require_int(
     return n
 
 
+#: What every reset seed must be, in every view (one message for every bad seed).
+SEED_RULE = "None or an integer >= 0 (a sequence of seeds: one such value per copy)"
+
+
+def require_seed(value: Any, name: str = "seed") -> int | None:
+    """A reset seed: None or an integer >= 0 (not bool, not float).
+
+    Raises:
+        InputError: (a ValueError) the same message for every bad seed, in every view.
+    """
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral) or int(value) < 0:
+        raise InputError(name, f"{name} must be {SEED_RULE}, got {describe(value)}")
+    return int(value)
+
+
 def require_bool(name: str, value: Any) -> bool:
     """``True`` or ``False`` (not 0/1, not "yes"/"no")."""
     if not isinstance(value, (bool, np.bool_)):
@@ -234,7 +251,8 @@ def require_array(
         try:
             arr = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError, OverflowError):
-            raise InputError(name, f"{name} must be {allowed} (ragged or nested lists are not), got {describe(value)}") from None
+            msg = f"{name} must be {allowed} (ragged or nested lists are not), got {describe(value)}"
+            raise InputError(name, msg) from None
     if broadcast and (arr.ndim == 0 or (len(shape) > 1 and arr.shape == shape[1:])):
         arr = np.broadcast_to(arr, shape)
     if arr.shape != tuple(shape):
@@ -243,7 +261,8 @@ def require_array(
     finite = np.isfinite(out)
     if not finite.all():
         k = int(np.flatnonzero(~finite.ravel())[0])
-        raise InputError(name, f"{name} must be finite (no NaN or inf), got {float(out.ravel()[k])!r} at flat index {k}")
+        msg = f"{name} must be finite (no NaN or inf), got {float(out.ravel()[k])!r} at flat index {k}"
+        raise InputError(name, msg)
     checks = []
     if max_magnitude is not None:
         checks.append((np.abs(out) > max_magnitude, f"magnitude <= {max_magnitude:g}"))

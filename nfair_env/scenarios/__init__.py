@@ -2,7 +2,8 @@
 
 Registered names (``list_scenarios()``): ``paper5``, ``head_on``, ``crossing``, ``circle``,
 ``random`` in the paper's normalised frame, and ``head_on_atc``, ``crossing_atc``,
-``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft), and ``ownship_encounters``
+``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft), ``flow`` (continuous
+traffic at a set density, ATC units: :mod:`nfair_env.scenarios.flow`) and ``ownship_encounters``
 (ATC units: intruders on collision courses with slot 0, :mod:`.ownship`). ``make_scenario`` also
 accepts a path to a JSON file (see :mod:`nfair_env.scenarios.io`) or a :class:`Scenario`.
 :func:`to_bluesky` / :func:`from_bluesky` convert to and from BlueSky ``.scn`` files
@@ -20,10 +21,11 @@ from typing import Any, Callable
 import numpy as np
 
 from ..validation import InputError
-from .base import AircraftLimits, Scenario, Workspace
+from .base import AircraftLimits, FlowSpec, Scenario, Workspace
 from .bluesky import from_bluesky, to_bluesky
 from .circle import circle
 from .encounters import crossing, head_on
+from .flow import flow
 from .io import load_scenario, save_scenario, scenario_from_dict
 from .ownship import ownship_encounters
 from .paper import paper5
@@ -63,7 +65,8 @@ def make_scenario(spec: str | os.PathLike | Scenario, rng: np.random.Generator, 
         try:  # options the factory's signature cannot take: an InputError, not a TypeError
             inspect.signature(factory).bind(rng, **kwargs)
         except TypeError as exc:
-            raise InputError("scenario_options", f"scenario {str(spec)!r}: bad options {sorted(kwargs)} ({exc})") from None
+            msg = f"scenario {str(spec)!r}: bad options {sorted(kwargs)} ({exc})"
+            raise InputError("scenario_options", msg) from None
         return factory(rng, **kwargs)
     if isinstance(spec, (str, os.PathLike)) and (str(spec).endswith(".json") or Path(spec).is_file()):
         if kwargs:
@@ -91,9 +94,11 @@ register_scenario("head_on_atc", _atc(head_on))
 register_scenario("crossing_atc", _atc(crossing))
 register_scenario("circle_atc", _atc(circle))
 register_scenario("random_atc", _atc(random_traffic))
+register_scenario("flow", flow)
 register_scenario("ownship_encounters", ownship_encounters)
 
 __all__ = [
-    "AircraftLimits", "Scenario", "Workspace", "from_bluesky", "list_scenarios", "load_scenario", "make_scenario",
+    "AircraftLimits", "FlowSpec", "Scenario", "Workspace", "from_bluesky", "list_scenarios", "load_scenario",
+    "make_scenario",
     "register_scenario", "save_scenario", "scenario_from_dict", "to_bluesky",
 ]
