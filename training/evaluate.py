@@ -155,23 +155,6 @@ def is_batched(policy: Any) -> bool:
     return bool(getattr(policy, "batched", False))
 
 
-def _controls_kwargs(policy: Any, step_time: float, dt: float) -> dict[str, Any]:
-    """``step_time=`` for ``policy.controls`` when the env step is longer than a substep.
-
-    The single-env wrappers hold controls for ``dt * substeps``; a batched policy whose
-    ``controls`` takes ``step_time`` gets the same hold time (at substeps = 1 it defaults to dt).
-    """
-    if step_time == dt:
-        return {}
-    import inspect
-
-    try:
-        params = inspect.signature(policy.controls).parameters
-    except (TypeError, ValueError):  # pragma: no cover - builtins
-        params = {}
-    return {"step_time": step_time} if "step_time" in params else {}
-
-
 def run_batch(
     policy: Any,
     scenario: Any,
@@ -224,14 +207,13 @@ def run_batch(
     sim = Simulator(scenario, len(seeds), EnvConfig(**cfg_kw), opts, autoreset_mode="disabled")
     sim.reset(seed=seeds)
     sb = sim.scenarios
-    kw = _controls_kwargs(policy, sb.dt * sim.config.substeps, sb.dt)
     done = np.zeros(sim.num_envs, bool)
     steps = 0
     for _ in range(int(sb.max_steps.max()) + 1):  # every episode is truncated by max_steps
         if done.all():
             break
         tr = sim.traffic
-        c = policy.controls(tr, sb, **kw)
+        c = policy.controls(tr, sb)  # every policy holds its controls for sb.hold_time (dt x substeps)
         if observer is not None:
             observer(sim, policy)
         a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
