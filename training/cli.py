@@ -8,6 +8,8 @@
     nfair select RUN_DIR --suite atc5-val
     nfair curves RUN_DIR [--out PNG]
     nfair scenarios
+    nfair benchmark density [--policies direct,nf,nf-aircraft-atc,mvp,mvp-3d[,MODEL.zip]] [--densities 5,10,20,40]
+                   [--seeds K] [--first-seed S] [--scenario-options JSON] [--resume] [--keep-flights] --out DIR
     nfair export-bluesky SCENARIO [--seed S] [--n-aircraft N] [--scenario-options JSON] --out FILE.scn
 """
 
@@ -137,6 +139,21 @@ def cmd_export_bluesky(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from .density_sweep import run_sweep
+
+    if args.what != "density":  # pragma: no cover - argparse's choices
+        raise SystemExit(f"unknown benchmark {args.what!r}; available: density")
+    env_kwargs = {"substeps": args.substeps} if args.substeps is not None else {}
+    res = run_sweep(args.out, args.policies, args.densities, args.seeds, args.first_seed, _scenario_options(args),
+                    env_kwargs, baseline=args.baseline, resume=args.resume, keep_flights=args.keep_flights)
+    out = Path(args.out)
+    print((out / "density.md").read_text())
+    print(f"\nwrote {out / 'results.json'}, {out / 'density.md'} and {out / 'capacity.png'} "
+          f"({res['wall_s']:.0f} s)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
     p.add_argument("--debug", action="store_true", help="show tracebacks for user errors too")
@@ -211,6 +228,27 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write AREA NFAIRWS (BlueSky deletes leavers; crashes BlueSky 1.1.1 at its first step)")
     b.add_argument("--out", required=True, help="the .scn file to write")
     b.set_defaults(func=cmd_export_bluesky)
+
+    bm = sub.add_parser("benchmark", help="benchmarks: the density sweep of every resolver on flow traffic")
+    bm.add_argument("what", choices=["density"], help="density: every policy on flow traffic at each density")
+    from .density_sweep import DEFAULT_DENSITIES, DEFAULT_FIRST_SEED, DEFAULT_POLICIES
+
+    bm.add_argument("--policies", default=",".join(DEFAULT_POLICIES),
+                    help="comma-separated policies or saved model .zip paths (direct is always flown: it gives DEP)")
+    bm.add_argument("--densities", default=",".join(f"{d:g}" for d in DEFAULT_DENSITIES),
+                    help="comma-separated densities, aircraft per 10,000 NM^2 (default 5,10,20,40)")
+    bm.add_argument("--seeds", type=int_at_least(1, 10_000), default=10, help="seeds per run (default 10)")
+    bm.add_argument("--first-seed", type=int_at_least(0, MAX_SEED - 10_000), default=DEFAULT_FIRST_SEED,
+                    help=f"first seed (default {DEFAULT_FIRST_SEED}: held out from training and from the suites)")
+    bm.add_argument("--scenario-options", default=None,
+                    help='further flow options as JSON, e.g. \'{"duration": 3600, "warmup": 600}\'')
+    bm.add_argument("--substeps", type=int_at_least(1), default=None, help="integration substeps per env step")
+    bm.add_argument("--baseline", default="mvp", help="the policy the paired differences are taken against")
+    bm.add_argument("--resume", action="store_true", help="skip runs already in DIR/runs with the same settings")
+    bm.add_argument("--keep-flights", action="store_true",
+                    help="also write each run's flight lists and records to DIR/flights/*.json.gz")
+    bm.add_argument("--out", required=True, help="the directory for results.json, density.md and capacity.png")
+    bm.set_defaults(func=cmd_benchmark)
 
     sc = sub.add_parser("scenarios", help="list registered scenarios")
     sc.set_defaults(func=cmd_scenarios)
