@@ -14,8 +14,9 @@ may be shared; every timed path is single-threaded):
   one state-based detection per copy per step), the observations (built by every step though
   the batched evaluator does not read them) and MVP's controls.
 
-BlueSky 1.1.1's own state-based detection alone (``StateBased.detect``, numpy N x N, the
-first CD method BlueSky registers, and ``CStateBased``, its C++ extension, where built) is
+BlueSky 1.1.1's own state-based detection alone (``StateBased.detect``, numpy N x N: the
+first CD method BlueSky registers, so the one ``CDMETHOD ON`` selects; and ``CStateBased``,
+its C++ extension, where built: ``CDMETHOD CSTATEBASED``) is
 timed on the same positions and velocities in a subprocess run by the BlueSky interpreter
 (``--bluesky-python``, or ``$NFAIR_BLUESKY_PYTHON``; skipped if neither is given and
 ``bluesky`` is not importable here). BlueSky pins its own numpy, so it usually lives in its own

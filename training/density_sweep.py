@@ -369,12 +369,17 @@ def _is_batched(policy: Any) -> bool:
 
 
 # ---------------------------------------------------------------------------- reports
+def _num(x: float, digits: int) -> str:
+    """``x`` to ``digits`` significant digits; |x| <= TIE_TOL (rounding, e.g. direct's extra distance) is 0."""
+    return "0" if abs(x) <= TIE_TOL else f"{x:.{digits}g}"
+
+
 def _cell(s: dict[str, Any] | None, digits: int = 3) -> str:
     if not s or s.get("mean") is None:
         return "n/a"
     if s.get("ci") is None:
-        return f"{s['mean']:.{digits}g}"
-    return f"{s['mean']:.{digits}g} ± {s['ci']:.2g}"
+        return _num(s["mean"], digits)
+    return f"{_num(s['mean'], digits)} ± {_num(s['ci'], 2)}"
 
 
 def _fmt_p(p: float | None) -> str:
@@ -452,7 +457,9 @@ def plot_capacity(result: dict[str, Any], path: str | Path) -> Path:
                 continue
             x, m, c = np.array(xs), np.array(ms), np.array(cs)
             color = f"C{k}"
-            ax.plot(x, m, "o-", color=color, label=pol, lw=1.6, ms=4)
+            # distinct markers and dashes: resolvers at the same value (e.g. 0 LoS) stay visible
+            ax.plot(x, m, color=color, label=pol, lw=1.6, ms=6 - 0.6 * (k % 5), marker="osD^v"[k % 5],
+                    ls=("-", "--", "-.", ":", (0, (5, 1)))[k % 5], mfc="none" if k % 2 else color)
             ax.fill_between(x, m - c, m + c, color=color, alpha=0.18, lw=0)
         ax.set_xscale("log")
         ax.set_xticks(dens)
