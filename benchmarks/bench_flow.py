@@ -47,7 +47,7 @@ from pathlib import Path
 for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # before numpy loads BLAS
     os.environ.setdefault(_v, "1")
 
-import numpy as np
+import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The clock: this process's CPU time (a shared machine's load does not inflate it; every
@@ -236,9 +236,9 @@ def main(argv: list[str] | None = None) -> None:
         sb_, cb = b.get("statebased"), b.get("cstatebased")
         r1 = "n/a" if not sb_ else f"{m['step_ms'] / sb_:.3f}"
         r2 = "n/a" if not cb else f"{m['step_ms'] / cb:.3f}"
-        print(f"| {m['airborne']} | {d['step_ms']:.1f} | {m['step_ms']:.1f} | {_share(m['controls_ms'], m['step_ms'])} | "
-              f"{_share(m['metrics_ms'], m['step_ms'])} | {_share(m['observe_ms'], m['step_ms'])} | {f(sb_)} | {f(cb)} | "
-              f"{r1} | {r2} |")
+        tot = m["step_ms"]
+        print(f"| {m['airborne']} | {d['step_ms']:.1f} | {tot:.1f} | {_share(m['controls_ms'], tot)} | "
+              f"{_share(m['metrics_ms'], tot)} | {_share(m['observe_ms'], tot)} | {f(sb_)} | {f(cb)} | {r1} | {r2} |")
     if bs is None:
         print("\nBlueSky: not measured (give --bluesky-python or set NFAIR_BLUESKY_PYTHON)")
 
@@ -246,10 +246,14 @@ def main(argv: list[str] | None = None) -> None:
     ns = np.array([rows[n]["mvp"]["airborne"] for n in sizes], float)
     ms = np.array([rows[n]["mvp"]["step_ms"] for n in sizes], float)
     order = np.argsort(ns)
-    per = lambda x: float(np.interp(x, ns[order], ms[order], left=None, right=None))
-    if args.day_peak > ns.max():  # linear extrapolation from the two largest
-        i, j = order[-2], order[-1]
-        per = lambda x: float(ms[j] + (ms[j] - ms[i]) / (ns[j] - ns[i]) * (x - ns[j]))
+    i, j = order[-2], order[-1]
+
+    def per(x: float) -> float:
+        """ms per step at x airborne: linear interpolation, and beyond the table the line through its two largest."""
+        if x > ns[j]:
+            return float(ms[j] + (ms[j] - ms[i]) / (ns[j] - ns[i]) * (x - ns[j]))
+        return float(np.interp(x, ns[order], ms[order]))
+
     mean_air = args.day_flights * args.day_flight_min * 60.0 / 86_400.0
     peak_h = 86_400 * per(args.day_peak) / 3.6e6
     mean_h = 86_400 * per(mean_air) / 3.6e6

@@ -5,9 +5,10 @@ Each (policy, density) pair is one run: the K seeds are the K copies of one simu
 (no resolution) is flown once per density, always, and gives every policy's domino effect
 (:func:`training.evaluate.add_dep`: the demand is a function of the seed alone, so the seeds
 pair; the DEP is set when the runs are gathered, so runs may come from separate
-invocations sharing ``DIR`` with ``resume``). The seeds are held out: by default ``DEFAULT_FIRST_SEED`` = 30,000 onwards, inside the
-band [10,000, 2**20) that ``nfair train``'s reset seeds skip and outside every named suite's
-seeds (10,000-10,049 test, 20,000-20,029 validation).
+invocations sharing ``DIR`` with ``resume``). The seeds are held out: by default
+``DEFAULT_FIRST_SEED`` = 30,000 onwards, inside the band [10,000, 2**20) that ``nfair train``'s
+reset seeds skip and outside every named suite's seeds (10,000-10,049 test, 20,000-20,029
+validation).
 
 Files under ``DIR``:
 
@@ -141,12 +142,12 @@ def holm(pvalues: Sequence[float | None]) -> list[float | None]:
 
     p_(i) sorted ascending over the m given values: adjusted p_(i) = max_{j <= i} min(1, (m - j + 1) p_(j)).
     """
-    idx = [i for i, p in enumerate(pvalues) if p is not None]
-    m = len(idx)
+    given = {i: float(p) for i, p in enumerate(pvalues) if p is not None}
+    m = len(given)
     out: list[float | None] = [None] * len(pvalues)
     running = 0.0
-    for rank, i in enumerate(sorted(idx, key=lambda k: pvalues[k])):
-        running = max(running, min(1.0, (m - rank) * float(pvalues[i])))
+    for rank, i in enumerate(sorted(given, key=given.__getitem__)):
+        running = max(running, min(1.0, (m - rank) * given[i]))
         out[i] = running
     return out
 
@@ -171,8 +172,9 @@ def paired(values: dict[int, float | None], base: dict[int, float | None]) -> di
     Returns:
         {"n", "mean", "ci" (95% Student-t half-width), "wins", "ties", "losses", "p" (paired t)}.
     """
-    seeds = sorted(s for s in values if s in base and _finite(values[s]) and _finite(base[s]))
-    d = np.array([values[s] - base[s] for s in seeds], dtype=float)
+    pairs = [(float(v), float(b)) for s, v in sorted(values.items())
+             if (b := base.get(s)) is not None and v is not None and _finite(v) and _finite(b)]
+    d = np.array([v - b for v, b in pairs], dtype=np.float64)
     ci = mean_ci(d.tolist())
     return {"n": int(d.size), "mean": ci["mean"], "ci": ci["ci"],
             "wins": int(np.count_nonzero(d < -TIE_TOL)), "ties": int(np.count_nonzero(np.abs(d) <= TIE_TOL)),
@@ -341,7 +343,7 @@ def run_sweep(
     finally:
         if bar is not None:
             bar.close()
-    for (pol, dens), run in runs.items():  # the domino effect against direct on the same seeds
+    for (_, dens), run in runs.items():  # the domino effect against direct on the same seeds
         add_dep(run["episodes"], runs[("direct", dens)]["episodes"])
         run["summary"] = summarise(run["episodes"])
     result = {

@@ -123,6 +123,10 @@ def shared_policy_ppo_config(
     Returns:
         a ``PPOConfig``; ``.build_algo()`` makes the algorithm.
     """
+    from nfair_env.validation import require_seed
+
+    seed = require_seed(seed)  # before ray is needed: the same error as every other bad seed
+
     from ray.rllib.algorithms.ppo import PPOConfig
     from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
     from ray.rllib.core.rl_module.multi_rl_module import MultiRLModuleSpec
@@ -139,7 +143,9 @@ def shared_policy_ppo_config(
         .multi_agent(policies={SHARED_POLICY}, policy_mapping_fn=lambda agent_id, episode, **kw: SHARED_POLICY)
         .rl_module(
             rl_module_spec=MultiRLModuleSpec(
-                rl_module_specs={SHARED_POLICY: RLModuleSpec(model_config=DefaultModelConfig(fcnet_hiddens=list(hidden)))}
+                rl_module_specs={
+                    SHARED_POLICY: RLModuleSpec(model_config=DefaultModelConfig(fcnet_hiddens=list(hidden)))
+                }
             )
         )
         .training(train_batch_size_per_learner=train_batch_size, minibatch_size=minibatch_size,
