@@ -231,3 +231,15 @@ def test_untimed_episode_metrics_unchanged_by_flows():
     sim.reset(seed=0)
     em = sim.episode_metrics(0)
     assert em.flow is None and "flow" not in em.to_dict() and "flow" not in em.summary()
+
+
+def test_a_conflict_counts_where_its_los_begins():
+    """Detected at entry outside the logging disc, the LoS inside it: the conflict counts, so
+    flying straight (no resolution) has IPR 0, never below."""
+    start = [[-50 * KM, 0, Z], [50 * KM, 2 * KM, Z]]
+    goal = [[50 * KM, 0, Z], [-50 * KM, 2 * KM, Z]]
+    sim = Simulator(_timed(start, goal, [0.0, 0.0], logging_radius=20 * KM), 1, autoreset_mode="disabled")
+    sim.reset(seed=0)
+    _fly_straight(sim, 1000)
+    fl = sim.last_episode_metrics[0].flow
+    assert fl["conflicts"] == 1 and fl["los"] == 1 and fl["ipr"] == 0.0

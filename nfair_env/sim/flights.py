@@ -9,13 +9,15 @@ point (``goal_pos``), leaves the workspace, collides or the episode ends, and fr
 * spawn delays: a due flight whose entry point lies inside an airborne aircraft's protected
   zone (normalised separation < 1), or that finds no free slot, waits and is counted;
 * one record per flight (:class:`FlightRecord` fields, as arrays over the flights);
-* pair events counted the field's way (TU Delft's BlueSky studies): onsets of predicted
-  conflicts (BlueSky's state-based detection within the scenario's lookahead, less level
-  pairs one vertical minimum apart: :func:`~nfair_env.sim.kernels.on_vertical_boundary`), of
-  losses of separation (:func:`~nfair_env.sim.kernels.in_los`) and of NMACs (500 ft horizontally and 100 ft vertically),
-  each pair of
-  flights counted once per onset, from the scenario's :class:`FlowSpec` warm-up on and where
-  the pair's midpoint lies inside the logging area; flight hours inside the logging area.
+* pair events counted the field's way (TU Delft's BlueSky studies), each pair of flights once
+  per onset: losses of separation (:func:`~nfair_env.sim.kernels.in_los`) and NMACs (500 ft
+  horizontally and 100 ft vertically) from the scenario's :class:`FlowSpec` warm-up on, where
+  the pair's midpoint lies inside the logging area; predicted conflicts (BlueSky's state-based
+  detection within the scenario's lookahead, less level pairs one vertical minimum apart:
+  :func:`~nfair_env.sim.kernels.on_vertical_boundary`) where and when their predicted LoS
+  begins (the midpoint then inside the logging area, after the warm-up), so that a pair
+  detected at entry, outside the logging disc, counts as the conflict of the LoS it has inside;
+* flight hours inside the logging area.
 
 Everything per step is vectorised over the airborne aircraft of a copy (a state-based
 detection per copy); the per-flight bookkeeping runs only where flights enter or end.
@@ -214,10 +216,11 @@ class FlightLog:
         res = detect(p, v, shl, svl, lookahead)
         # level pairs one vertical minimum apart are separated (kernels.BOUNDARY_TOL)
         cp = res.conflict_pairs
+        t_in = res.t_in
         if cp.shape[0]:
             off = on_vertical_boundary(p[cp[:, 1], 2] - p[cp[:, 0], 2], v[cp[:, 1], 2] - v[cp[:, 0], 2],
                                        pair_zone(svl[cp[:, 0]], svl[cp[:, 1]]), lookahead)
-            cp = cp[~off]
+            cp, t_in = cp[~off], t_in[~off]
         lp = res.los_pairs
         if lp.shape[0]:
             d = p[lp[:, 1]] - p[lp[:, 0]]
@@ -229,7 +232,16 @@ class FlightLog:
             keys, i, j = self._keys(pairs, fl, f_n)
             new = ~np.isin(keys, log.prev[kind], assume_unique=True)
             log.prev[kind] = np.sort(keys)
-            mid_in = self._mid_inside(p, pairs, flow) if counting and keys.size else None
+            if kind == "conflict":
+                # a conflict counts where and when its predicted LoS begins (t + t_in, at the pair's
+                # midpoint then), so a pair detected as it enters, outside the logging disc or
+                # before the warm-up, and losing separation inside it after the warm-up counts
+                # as the conflict of that LoS (without resolution every counted LoS has one)
+                ahead = np.maximum(t_in, 0.0)
+                mid_in = ((t + ahead >= warm) & self._mid_inside(p, pairs, flow, v, ahead)
+                          if keys.size else None)
+            else:
+                mid_in = self._mid_inside(p, pairs, flow) if counting and keys.size else None
             if kind == "los" and keys.size:
                 dh = horizontal_distance(p[pairs[:, 1], 0] - p[pairs[:, 0], 0], p[pairs[:, 1], 1] - p[pairs[:, 0], 1])
                 dz = p[pairs[:, 1], 2] - p[pairs[:, 0], 2]
@@ -261,10 +273,14 @@ class FlightLog:
         return lo * f_n + hi, fi, fj
 
     @staticmethod
-    def _mid_inside(p: np.ndarray, pairs: np.ndarray, flow: Any) -> np.ndarray:
+    def _mid_inside(p: np.ndarray, pairs: np.ndarray, flow: Any, v: np.ndarray | None = None,
+                    ahead: np.ndarray | None = None) -> np.ndarray:
+        """(P,) bool: the pairs' midpoints (extrapolated ``ahead`` s along ``v`` if given) lie in the logging disc."""
         if flow is None:
             return np.ones(pairs.shape[0], bool)
         mid = 0.5 * (p[pairs[:, 0]] + p[pairs[:, 1]])
+        if v is not None:
+            mid = mid + 0.5 * (v[pairs[:, 0]] + v[pairs[:, 1]]) * ahead[:, None]
         cx, cy = flow.center
         return horizontal_distance(mid[:, 0] - cx, mid[:, 1] - cy) <= flow.logging_radius
 
