@@ -2,8 +2,9 @@
 
 Registered names (``list_scenarios()``): ``paper5``, ``head_on``, ``crossing``, ``circle``,
 ``random`` in the paper's normalised frame, and ``head_on_atc``, ``crossing_atc``,
-``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft), and ``flow`` (continuous
-traffic at a set density, ATC units: :mod:`nfair_env.scenarios.flow`). ``make_scenario`` also
+``circle_atc``, ``random_atc`` in ATC units (SI; 5 NM / 1000 ft), ``flow`` (continuous
+traffic at a set density, ATC units: :mod:`nfair_env.scenarios.flow`) and ``ownship_encounters``
+(ATC units: intruders on collision courses with slot 0, :mod:`.ownship`). ``make_scenario`` also
 accepts a path to a JSON file (see :mod:`nfair_env.scenarios.io`) or a :class:`Scenario`.
 :func:`to_bluesky` / :func:`from_bluesky` convert to and from BlueSky ``.scn`` files
 (:mod:`nfair_env.scenarios.bluesky`).
@@ -26,6 +27,7 @@ from .circle import circle
 from .encounters import crossing, head_on
 from .flow import flow
 from .io import load_scenario, save_scenario, scenario_from_dict
+from .ownship import ownship_encounters
 from .paper import paper5
 from .random_traffic import random_traffic
 
@@ -93,6 +95,7 @@ register_scenario("crossing_atc", _atc(crossing))
 register_scenario("circle_atc", _atc(circle))
 register_scenario("random_atc", _atc(random_traffic))
 register_scenario("flow", flow)
+register_scenario("ownship_encounters", ownship_encounters)
 
 __all__ = [
     "AircraftLimits", "FlowSpec", "Scenario", "Workspace", "from_bluesky", "list_scenarios", "load_scenario",
