@@ -168,7 +168,7 @@ class OwnshipCore:
             if tr.picture_pos is not None:
                 seen = seen.with_picture(tr.picture_pos, tr.picture_vel)
         c = self.policy.controls(seen, sb, **self._kw)
-        full = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
+        full = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)  # type: ignore[arg-type]  # BatchLimits
         full[:, own] = a
         out = sim.step(full)
         term = out.terminated[:, own].copy()

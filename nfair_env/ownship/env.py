@@ -25,7 +25,7 @@ DEFAULT_SCENARIO = "ownship_encounters"
 
 def split_env_kwargs(config: EnvConfig | None, kwargs: dict[str, Any]) -> tuple[EnvConfig, dict[str, Any]]:
     """(EnvConfig, scenario options) from ``config`` or EnvConfig fields among ``kwargs``."""
-    from .. import split_kwargs
+    from ..config import split_kwargs
 
     cfg_kw, options = split_kwargs(kwargs)
     if config is not None and cfg_kw:
