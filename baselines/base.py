@@ -2,12 +2,45 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from nfair_env.config import EnvConfig
+    from nfair_env.scenarios.base import Scenario
+    from nfair_env.state import TrafficState
+
+
+class EnvView(Protocol):
+    """What a policy's single-env path reads of an env: the PettingZoo env
+    (:class:`nfair_env.env.NfairParallelEnv`) satisfies it. Baselines name this protocol, never
+    the env class, so they do not depend on the PettingZoo view (an import contract checks it).
+    """
+
+    agents: list[str]
+
+    @property
+    def scenario(self) -> Scenario: ...
+
+    @property
+    def traffic(self) -> TrafficState: ...
+
+    @property
+    def config(self) -> EnvConfig: ...
+
+    def agent_index(self, agent: str) -> int: ...
+
+
+def slot_limits(env: EnvView) -> Any:
+    """The per-slot limits (N,) of a single env's flying aircraft: the scenario's, or for timed
+    traffic (flows, whose scenario lists flights) the env's live slot rows (``env.slot_batch``)."""
+    if env.scenario.is_timed:
+        batch = getattr(env, "slot_batch", None)
+        if batch is None:
+            raise ValueError("flows (timed scenarios) need an env with slot_batch (the PettingZoo env)")
+        return batch.limits.row(0)
+    return env.scenario.limits
 
 
 @runtime_checkable
@@ -22,11 +55,11 @@ class Policy(Protocol):
 
     name: str
 
-    def reset(self, env: "NfairParallelEnv") -> None: ...
+    def reset(self, env: "EnvView") -> None: ...
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]: ...
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]: ...
 
 
-def actions_dict(env: "NfairParallelEnv", actions: np.ndarray) -> dict[str, np.ndarray]:
+def actions_dict(env: "EnvView", actions: np.ndarray) -> dict[str, np.ndarray]:
     """(N_slots, 3) actions for all slots -> ``{agent: action}`` for the live agents."""
     return {a: actions[env.agent_index(a)] for a in env.agents}

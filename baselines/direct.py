@@ -7,7 +7,8 @@ up to the limited flight-path angle toward the goal altitude. It ignores all oth
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -16,10 +17,10 @@ from nfair_env.scenarios.base import Scenario
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.state import TrafficState
 
-from .base import actions_dict
+from .base import actions_dict, slot_limits
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from .base import EnvView
 
 
 class DirectPolicy:
@@ -51,7 +52,7 @@ class DirectPolicy:
             raise ValueError(f"align_radius must be None or a finite number > 0, got {align_radius!r}")
         self.align_radius = align_radius
 
-    def reset(self, env: "NfairParallelEnv") -> None:
+    def reset(self, env: "EnvView") -> None:
         """Nothing to prepare (stateless)."""
 
     def controls(self, traffic: Traffic | TrafficState, scenario: ScenarioBatch | Scenario,
@@ -81,12 +82,16 @@ class DirectPolicy:
         out[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return out
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents."""
         traffic = env.traffic
         substeps = int(getattr(getattr(env, "config", None), "substeps", 1) or 1)
-        c = self.controls(traffic, env.scenario, env.scenario.dt * substeps)
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], env.scenario.limits)
+        sc: Any = env.scenario
+        if sc.is_timed:  # flows: the scenario lists flights; the slots' limits are the env's live rows
+            sc = SimpleNamespace(limits=slot_limits(env), dt=sc.dt, target_radius=sc.target_radius,
+                                 arrival_radius=sc.arrival_radius)
+        c = self.controls(traffic, sc, sc.dt * substeps)
+        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], sc.limits)
         actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)
 

@@ -42,6 +42,7 @@ BlueSky's ``resumenav`` logic for when to stop (see the class docstring). It is 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -54,11 +55,11 @@ from nfair_env.sim.kernels import BOUNDARY_TOL, on_vertical_boundary
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.units import SEP_H_ENROUTE_M
 
-from .base import actions_dict
+from .base import actions_dict, slot_limits
 from .direct import direct_guidance
 
 if TYPE_CHECKING:  # pragma: no cover
-    from nfair_env.env import NfairParallelEnv
+    from .base import EnvView
 
 __all__ = [
     "MVPResolution",
@@ -513,6 +514,34 @@ def _offset_copies(p: np.ndarray, v: np.ndarray, cb: np.ndarray, b: int, sep_h: 
     return out
 
 
+#: Up to this many slots per copy, :meth:`MVPPolicy._detect` tests the pairs within each copy
+#: directly (``detect(candidates=...)``) instead of one spatial index over all copies.
+COPY_PAIRS_MAX_N = 32
+
+
+@functools.lru_cache(maxsize=16)
+def _all_copy_pairs(b: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(B N (N - 1) / 2,) global slot indices (b N + i, b N + j), i < j, of every pair within a copy (read-only)."""
+    ti, tj = np.triu_indices(n, 1)
+    base = (np.arange(b, dtype=np.int64) * n)[:, None]
+    gi, gj = (base + ti).reshape(-1), (base + tj).reshape(-1)
+    gi.setflags(write=False)
+    gj.setflags(write=False)
+    return gi, gj
+
+
+def _copy_pairs(active: np.ndarray, b: int, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(i, j) pairs within each copy among the active slots, as indices into ``flatnonzero(active)``, sorted.
+
+    Args:
+        active: (B * N,) bool, slot b * N + k of copy b.
+    """
+    gi, gj = _all_copy_pairs(b, n)
+    ok = active[gi] & active[gj]
+    rank = np.cumsum(active) - 1  # position of a slot among the active ones
+    return rank[gi[ok]], rank[gj[ok]]
+
+
 def _sensed(outs: list, pos: np.ndarray, intruder_pos: np.ndarray, sens_b: np.ndarray, copy_of: np.ndarray,
             empty: tuple) -> tuple:
     """The detection passes' (gi, gj, tcpa, tLOS) joined, kept where the intruder (as seen:
@@ -535,7 +564,10 @@ class MVPPolicy:
        and only between aircraft within ``sensing_range`` (3D) of each other; the copies are
        flattened into one :func:`~nfair_env.conflicts.detect` call (k-d tree above
        ``DENSE_MAX_N``) with copy b's positions offset on a grid far enough apart that no
-       pair across copies can be a candidate (copy 0 is not moved).
+       pair across copies can be a candidate (copy 0 is not moved). With at most
+       ``COPY_PAIRS_MAX_N`` slots per copy and one lookahead, the pairs within each copy are
+       the candidates instead (``detect(candidates=...)``: no index, no offsets, so copy b
+       gets bit for bit the controls it gets alone).
     2. **Resolution** (BlueSky ``MVP.resolve``, only in copies with a conflict pair): every
        aircraft of the copy gets the command ``v + dv`` (horizontal: track and speed, vertical
        speed kept; 3D: all three, with the target altitude ``z + v_z' t_V``); aircraft whose dv
@@ -772,9 +804,16 @@ class MVPPolicy:
         p = pos[idx]
         v = vel[idx]
         cb = copy_of[idx]
+        floors = dict(dv2_floor=1e-6, dvs_floor=1e-6) if si else {}
+        n = active.shape[0] // b
+        if b > 1 and n <= COPY_PAIRS_MAX_N and np.all(look_b == look_b[0]):
+            # few slots per copy: the pairs within each copy are the candidates (no index, no offsets)
+            det = detect(p, v, sep_h[idx], sep_v[idx], float(look_b[0]), candidates=_copy_pairs(active, b, n),
+                         **floors)
+            outs = [(idx[det.conflict_pairs[:, 0]], idx[det.conflict_pairs[:, 1]], det.tcpa, det.t_in)]
+            return _sensed(outs if det.n_conflicts else [], pos, pos, sens_b, copy_of, empty)
         if b > 1:
             p = _offset_copies(p, v, cb, b, sep_h, look_b)
-        floors = dict(dv2_floor=1e-6, dvs_floor=1e-6) if si else {}
         outs = []
         for look in np.unique(look_b):  # one pass in the usual case of a common lookahead
             sel = np.flatnonzero(look_b[cb] == look) if look_b.shape[0] > 1 and not np.all(look_b == look) else None
@@ -889,20 +928,22 @@ class MVPPolicy:
         return reso
 
     # ------------------------------------------------------------------ single env
-    def reset(self, env: "NfairParallelEnv") -> None:
+    def reset(self, env: "EnvView") -> None:
         """Forget all memory; prepare the B = 1 batch of ``env``'s scenario."""
         self.reset_memory()
         self._env_steps = 0
         self._bind(env)
 
-    def _bind(self, env: "NfairParallelEnv") -> None:
+    def _bind(self, env: "EnvView") -> None:
         cfg = getattr(env, "config", None)
-        self._env_batch = ScenarioBatch.from_scenarios([env.scenario],
-                                                       sensing_radius=getattr(cfg, "sensing_radius", None))
+        live = getattr(env, "slot_batch", None) if env.scenario.is_timed else None
+        # flows: the env's live slot rows (they change as flights enter; scenario_id tells when)
+        self._env_batch = live if live is not None else ScenarioBatch.from_scenarios(
+            [env.scenario], sensing_radius=getattr(cfg, "sensing_radius", None))
         self._env_scenario = env.scenario
         self._step_time = env.scenario.dt * int(getattr(cfg, "substeps", 1) or 1)
 
-    def act(self, env: "NfairParallelEnv") -> dict[str, np.ndarray]:
+    def act(self, env: "EnvView") -> dict[str, np.ndarray]:
         """``{agent: action}`` for the live agents of the single PettingZoo env (B = 1)."""
         if self._env_scenario is not env.scenario:
             self.reset(env)
@@ -919,7 +960,7 @@ class MVPPolicy:
             traffic.picture_pos, traffic.picture_vel = ts.picture_pos[None], ts.picture_vel[None]
         c = self.controls(traffic, self._env_batch, self._step_time)[0]
         self._env_steps += 1
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], env.scenario.limits)
+        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], slot_limits(env))
         actions[~np.asarray(ts.active, dtype=bool)] = 0.0
         return actions_dict(env, actions)
 

@@ -4,6 +4,10 @@
 >>> env = nfair_env.parallel_env(scenario="paper5")
 >>> obs, infos = env.reset(seed=0)
 >>> venv = nfair_env.vector_env("random_atc", num_envs=1024, n_aircraft=5)   # batched: (B, N, ...) arrays
+
+Versioned (PettingZoo's convention): ``from nfair_env import nfair_v0; nfair_v0.parallel_env(...)``.
+Single-agent Gymnasium ids, registered on import (:mod:`nfair_env.registration`):
+``gymnasium.make("nfair/Ownship-v0")``, ``gymnasium.make_vec("nfair/Ownship-v0", num_envs=64)``.
 """
 
 from __future__ import annotations
@@ -11,10 +15,11 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Any
 
-from .config import EnvConfig
+from .config import EnvConfig, split_kwargs
 from .env import NfairParallelEnv
 from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario
 from .sim import Simulator
+from .registration import register_envs
 from .vector import NfairVectorEnv
 
 __version__ = "0.1.0"
@@ -46,20 +51,6 @@ def parallel_env(
     return NfairParallelEnv(scenario, config or EnvConfig(**cfg_kw), render_mode, scenario_options=kwargs)
 
 
-def split_kwargs(kwargs: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Split keyword arguments into EnvConfig fields and scenario options.
-
-    ``max_cycles`` (PettingZoo's name for the step limit) becomes ``max_steps``.
-    """
-    kwargs = dict(kwargs)
-    if "max_cycles" in kwargs:
-        if "max_steps" in kwargs:
-            raise ValueError("give either max_cycles or max_steps (the same limit), not both")
-        kwargs["max_steps"] = kwargs.pop("max_cycles")
-    cfg = {k: v for k, v in kwargs.items() if k in _CONFIG_FIELDS}
-    return cfg, {k: v for k, v in kwargs.items() if k not in _CONFIG_FIELDS}
-
-
 def vector_env(
     scenario: str | Scenario = "paper5", num_envs: int = 1, config: EnvConfig | None = None,
     autoreset_mode: str = "next_step", **kwargs: Any
@@ -86,6 +77,8 @@ def env(**kwargs: Any):
 
     return parallel_to_aec(parallel_env(**kwargs))
 
+
+register_envs()  # Gymnasium ids with entry-point strings (nothing heavy is imported)
 
 __all__ = ["EnvConfig", "NfairParallelEnv", "NfairVectorEnv", "Scenario", "Simulator", "env", "list_scenarios",
            "load_scenario", "make_scenario", "parallel_env", "raw_env", "vector_env", "__version__"]

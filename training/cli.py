@@ -1,6 +1,7 @@
 """The ``nfair`` command line.
 
-    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip --scenario NAME [--n-aircraft N]
+    nfair evaluate --policy nf|nf-forward|nf-aircraft|nf-aircraft-atc|direct|DIR/model.zip
+        --scenario NAME [--n-aircraft N]
                    --episodes E --seed S --out DIR
     nfair reproduce paper --out DIR
     nfair train --algo ppo|sac [--residual] --scenario NAME --timesteps T --seed S --out DIR [--resume]
@@ -9,6 +10,8 @@
     nfair curves RUN_DIR [--out PNG]
     nfair convert-models MODEL.zip ...
     nfair scenarios
+    nfair benchmark density [--policies direct,nf,nf-aircraft-atc,mvp,mvp-3d[,MODEL.zip]] [--densities 5,10,20,40]
+                   [--seeds K] [--first-seed S] [--scenario-options JSON] [--resume] [--keep-flights] --out DIR
     nfair export-bluesky SCENARIO [--seed S] [--n-aircraft N] [--scenario-options JSON] --out FILE.scn
     nfair replay --policy P --scenario NAME [--n-aircraft N] [--scenario-options JSON] --seed K --out replay.html
 """
@@ -151,6 +154,21 @@ def cmd_export_bluesky(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_benchmark(args: argparse.Namespace) -> int:
+    from .density_sweep import run_sweep
+
+    if args.what != "density":  # pragma: no cover - argparse's choices
+        raise SystemExit(f"unknown benchmark {args.what!r}; available: density")
+    env_kwargs = {"substeps": args.substeps} if args.substeps is not None else {}
+    res = run_sweep(args.out, args.policies, args.densities, args.seeds, args.first_seed, _scenario_options(args),
+                    env_kwargs, baseline=args.baseline, resume=args.resume, keep_flights=args.keep_flights)
+    out = Path(args.out)
+    print((out / "density.md").read_text())
+    print(f"\nwrote {out / 'results.json'}, {out / 'density.md'} and {out / 'capacity.png'} "
+          f"({res['wall_s']:.0f} s)")
+    return 0
+
+
 def cmd_replay(args: argparse.Namespace) -> int:
     from .replay import record_replay
 
@@ -165,7 +183,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring")
+    p = argparse.ArgumentParser(
+        prog="nfair", description="nfair: multi-aircraft 3D env, NF baseline, training and scoring"
+    )
     p.add_argument("--debug", action="store_true", help="show tracebacks for user errors too")
     sub = p.add_subparsers(dest="command", required=True)
     common = argparse.ArgumentParser(add_help=False)
@@ -175,9 +195,17 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser = lambda *a, **k: _add(*a, parents=[common], **k)  # every subcommand takes --debug
 
     e = sub.add_parser("evaluate", help="score a policy over seeded episodes with the env's metrics")
-    e.add_argument("--policy", required=True, help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip")
-    e.add_argument("--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)")
-    e.add_argument("--suite", default=None, help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)")
+    e.add_argument(
+        "--policy", required=True,
+        help="nf | nf-forward | nf-aircraft | nf-aircraft-atc | direct | path to a saved model.zip",
+    )
+    e.add_argument(
+        "--scenario", default=None, help="registered scenario name or a scenario .json file (default paper5)"
+    )
+    e.add_argument(
+        "--suite", default=None,
+        help="a named suite with fixed held-out seeds (atc5, atc10, encounters-atc, paper-random5, ...)",
+    )
     e.add_argument("--max-episodes", type=int_at_least(1), default=None,
                    help="with --suite: at most this many seeds per entry")
     e.add_argument("--n-aircraft", type=int_at_least(1), default=None, help="for circle/random families")
@@ -237,14 +265,40 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("scenario", help="registered scenario name (ATC units) or a scenario .json file")
     b.add_argument("--seed", type=int, default=0, help="the env's reset seed (the same traffic as nfair evaluate's)")
     b.add_argument("--n-aircraft", type=int, default=None, help="for circle/random families")
-    b.add_argument("--scenario-options", default=None, help='extra family options as JSON, e.g. \'{"fleet": {"A320": 2, "E190": 1}}\'')
+    b.add_argument(
+        "--scenario-options", default=None,
+        help='extra family options as JSON, e.g. \'{"fleet": {"A320": 2, "E190": 1}}\'',
+    )
     b.add_argument("--ref-lat", type=float, default=52.0, help="latitude of nfair's origin, deg (default 52.0)")
     b.add_argument("--ref-lon", type=float, default=4.0, help="longitude of nfair's origin, deg (default 4.0)")
-    b.add_argument("--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)")
+    b.add_argument(
+        "--default-type", default="A320", help="BlueSky type of aircraft without aircraft_type (default A320)"
+    )
     b.add_argument("--area", action="store_true",
                    help="also write AREA NFAIRWS (BlueSky deletes leavers; crashes BlueSky 1.1.1 at its first step)")
     b.add_argument("--out", required=True, help="the .scn file to write")
     b.set_defaults(func=cmd_export_bluesky)
+
+    bm = sub.add_parser("benchmark", help="benchmarks: the density sweep of every resolver on flow traffic")
+    bm.add_argument("what", choices=["density"], help="density: every policy on flow traffic at each density")
+    from .density_sweep import DEFAULT_DENSITIES, DEFAULT_FIRST_SEED, DEFAULT_POLICIES
+
+    bm.add_argument("--policies", default=",".join(DEFAULT_POLICIES),
+                    help="comma-separated policies or saved model .zip paths (direct is always flown: it gives DEP)")
+    bm.add_argument("--densities", default=",".join(f"{d:g}" for d in DEFAULT_DENSITIES),
+                    help="comma-separated densities, aircraft per 10,000 NM^2 (default 5,10,20,40)")
+    bm.add_argument("--seeds", type=int_at_least(1, 10_000), default=10, help="seeds per run (default 10)")
+    bm.add_argument("--first-seed", type=int_at_least(0, MAX_SEED - 10_000), default=DEFAULT_FIRST_SEED,
+                    help=f"first seed (default {DEFAULT_FIRST_SEED}: held out from training and from the suites)")
+    bm.add_argument("--scenario-options", default=None,
+                    help='further flow options as JSON, e.g. \'{"duration": 3600, "warmup": 600}\'')
+    bm.add_argument("--substeps", type=int_at_least(1), default=None, help="integration substeps per env step")
+    bm.add_argument("--baseline", default="mvp", help="the policy the paired differences are taken against")
+    bm.add_argument("--resume", action="store_true", help="skip runs already in DIR/runs with the same settings")
+    bm.add_argument("--keep-flights", action="store_true",
+                    help="also write each run's flight lists and records to DIR/flights/*.json.gz")
+    bm.add_argument("--out", required=True, help="the directory for results.json, density.md and capacity.png")
+    bm.set_defaults(func=cmd_benchmark)
 
     rp = sub.add_parser("replay", help="fly one seeded episode and write it as a self-contained HTML replay")
     rp.add_argument("--policy", required=True, help="a registered policy (nfair evaluate's names) or a saved model.zip")
@@ -299,7 +353,10 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:
         return exc.code if isinstance(exc.code, int) else 2
     if getattr(args, "_import_error", None):
-        raise SystemExit(f"nfair train needs the training extras: pip install torch==2.13.0 && pip install -e '.[train]' ({args._import_error})")
+        raise SystemExit(
+            "nfair train needs the training extras: pip install torch==2.13.0 && pip install -e '.[train]' "
+            f"({args._import_error})"
+        )
     try:
         _check_out(args)
         return int(args.func(args) or 0)

@@ -2,7 +2,7 @@
 
 Every number comes from the simulator's episode metrics
 (:class:`~nfair_env.metrics.EpisodeMetrics`), computed from the trajectories, never by the
-policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (NF_SPEC §9.1's
+policy. Policies: "nf" (the paper's law, faithful), "nf-forward" (docs/design/nf.md §9.1's
 forward-flight variant), "nf-aircraft" (the faithful law with the turn-to-descend rule for
 aircraft that cannot reverse), "nf-aircraft-atc" (that law with the ATC preset chosen on the
 validation seeds atc5-val: d_s = 20 NM), "direct" (direct to goal, no avoidance), "mvp" /
@@ -101,6 +101,9 @@ def policy_env_kwargs(policy) -> dict[str, Any]:
 def run_episode(env, policy, seed: int) -> dict[str, Any]:
     """Run one seeded episode to its end (the env truncates, so this terminates).
 
+    The loop runs until ``env.episode_over`` (flows: ``env.agents`` may be empty for a while
+    between flights), bounded by the env's horizon.
+
     Returns:
         {"seed", "metrics" (EpisodeMetrics dict), "policy_stats" (dict, if the policy has
         ``episode_stats()``), "wall_s"}.
@@ -108,8 +111,12 @@ def run_episode(env, policy, seed: int) -> dict[str, Any]:
     t0 = time.perf_counter()
     env.reset(seed=seed)
     policy.reset(env)
-    while env.agents:
-        env.step(policy.act(env))
+    for _ in range(env.max_steps + 1):  # bounded: the env ends the episode at max_steps
+        if env.episode_over:
+            break
+        env.step(policy.act(env) if env.agents else {})
+    if not env.episode_over:  # pragma: no cover - guarded by the env's truncation
+        raise RuntimeError(f"seed {seed}: the episode did not end within max_steps = {env.max_steps}")
     out: dict[str, Any] = {"seed": int(seed), "metrics": flat_metrics(env.episode_metrics())}
     stats = getattr(policy, "stats", None)
     if stats is not None and hasattr(stats, "as_dict"):
@@ -153,23 +160,6 @@ MODES = ("auto", "batched", "sequential")
 def is_batched(policy: Any) -> bool:
     """True for policies with the batched interface (``batched = True``, ``controls(traffic, scenarios)``)."""
     return bool(getattr(policy, "batched", False))
-
-
-def _controls_kwargs(policy: Any, step_time: float, dt: float) -> dict[str, Any]:
-    """``step_time=`` for ``policy.controls`` when the env step is longer than a substep.
-
-    The single-env wrappers hold controls for ``dt * substeps``; a batched policy whose
-    ``controls`` takes ``step_time`` gets the same hold time (at substeps = 1 it defaults to dt).
-    """
-    if step_time == dt:
-        return {}
-    import inspect
-
-    try:
-        params = inspect.signature(policy.controls).parameters
-    except (TypeError, ValueError):  # pragma: no cover - builtins
-        params = {}
-    return {"step_time": step_time} if "step_time" in params else {}
 
 
 def _takes_sim(policy: Any) -> bool:
@@ -235,16 +225,14 @@ def run_batch(
     sim = Simulator(scenario, len(seeds), EnvConfig(**cfg_kw), opts, autoreset_mode="disabled")
     sim.reset(seed=seeds)
     sb = sim.scenarios
-    kw = _controls_kwargs(policy, sb.dt * sim.config.substeps, sb.dt)
-    if _takes_sim(policy):  # a policy that observes (a learned schedule) gets the simulator
-        kw["sim"] = sim
+    kw = {"sim": sim} if _takes_sim(policy) else {}  # a policy that observes (a learned schedule)
     done = np.zeros(sim.num_envs, bool)
     steps = 0
     for _ in range(int(sb.max_steps.max()) + 1):  # every episode is truncated by max_steps
         if done.all():
             break
         tr = sim.traffic
-        c = policy.controls(tr, sb, **kw)
+        c = policy.controls(tr, sb, **kw)  # every policy holds its controls for sb.hold_time (dt x substeps)
         if observer is not None:
             observer(sim, policy)
         a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
