@@ -125,3 +125,14 @@ def test_controls_need_the_simulator():
     ctl = BatchedScheduleController(model, "mvp-params", decision_every=10)
     with pytest.raises(ValueError, match="sim="):
         ctl.controls(None, None)
+
+
+def test_sequential_path_on_flows_scores_as_mvp():
+    """The PettingZoo path (ScheduleController, flights entering and leaving) with choice 0 is MVP."""
+    model = _ConstantModel(0, _obs_dim("flow", FLOW))
+    pol = LearnedPolicy(model, {"schedule": "mvp-params", "decision_every": 10, "algo": "ppo"})
+    eps, _ = evaluate_seeds("sched", "flow", [20000], scenario_options=FLOW, policy=pol, mode="sequential")
+    ref, _ = evaluate_seeds("mvp", "flow", [20000], scenario_options=FLOW, mode="sequential")
+    keys = ("los", "conflicts", "flight_hours", "mean_extra_distance", "collisions")
+    assert {k: eps[0]["metrics"][k] for k in keys} == {k: ref[0]["metrics"][k] for k in keys}
+    assert model.seen > 0

@@ -329,6 +329,9 @@ class ScheduleController:
     def actions(self, env: Any) -> np.ndarray:
         """(N, 3) env actions for the env's slots at its current state."""
         sim = env.sim
+        fresh = np.asarray(sim.traffic.active, bool) & (np.asarray(sim.traffic.age) == 0)
+        if fresh.any():  # a new flight in a slot (flows) starts from the default choice, as in training
+            self.core.reset_slots(fresh)
         if self._t % self.decision_every == 0:
             obs = self.core.features(sim, sim.observe())[0]
             live = np.flatnonzero(sim.traffic.active[0])
