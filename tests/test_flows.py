@@ -243,3 +243,18 @@ def test_a_conflict_counts_where_its_los_begins():
     _fly_straight(sim, 1000)
     fl = sim.last_episode_metrics[0].flow
     assert fl["conflicts"] == 1 and fl["los"] == 1 and fl["ipr"] == 0.0
+
+
+@pytest.mark.slow
+def test_flow_with_a_fleet_flies_each_type_within_its_limits():
+    from baselines.registry import make_reference_policy
+    from training.evaluate import run_batch
+
+    pytest.importorskip("openap")
+    opts = dict(density=20, duration=400, warmup=60, radius=40 * NM, fleet={"A320": 1, "E190": 1},
+                flight_levels=list(range(250, 371, 10)))
+    eps, _ = run_batch(make_reference_policy("mvp"), "flow", [1], opts)
+    m = eps[0]["metrics"]
+    assert m["limit_violations"] == 0 and m["flights"] > 3 and {f["type"] for f in m["flights_list"]} <= {"A320", "E190"}
+    with pytest.raises(InputError, match="flight_levels"):  # FL450 is above an A320's ceiling
+        make_scenario("flow", make_rng(0), fleet="A320", duration=300, warmup=0)

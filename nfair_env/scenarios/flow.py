@@ -251,9 +251,15 @@ def flow(
     overrides.setdefault("description", f"flow: {density:g} aircraft / 10,000 NM^2 through a {radius / NM:g} NM "
                                         f"disc, {duration:g} s ({warmup:g} s warm-up), {layout} lines")
     steps = int(math.ceil(duration / dt))
-    return build_scenario("flow", start, goal, "si", ws, steps, start_heading=heading, goal_heading=heading,
-                          limits=limits or None, aircraft_type=None if types is None else [types[i] for i in idx],
-                          start_time=t0, slots=slots, flow=spec, **overrides)
+    try:
+        return build_scenario("flow", start, goal, "si", ws, steps, start_heading=heading, goal_heading=heading,
+                              limits=limits or None, aircraft_type=None if types is None else [types[i] for i in idx],
+                              start_time=t0, slots=slots, flow=spec, **overrides)
+    except InputError as exc:
+        if exc.field == "aircraft_type" and "altitude" in str(exc):
+            raise InputError("flight_levels", f"flight_levels: {exc}; give a fleet's types flight levels within "
+                                              "their ceilings (e.g. flight_levels=[250, 260, ..., 370])") from None
+        raise
 
 
 def _overlapping(pos: np.ndarray, sh: float, sv: float) -> np.ndarray:
