@@ -255,6 +255,7 @@ def test_flow_with_a_fleet_flies_each_type_within_its_limits():
                 flight_levels=list(range(250, 371, 10)))
     eps, _ = run_batch(make_reference_policy("mvp"), "flow", [1], opts)
     m = eps[0]["metrics"]
-    assert m["limit_violations"] == 0 and m["flights"] > 3 and {f["type"] for f in m["flights_list"]} <= {"A320", "E190"}
+    assert m["limit_violations"] == 0 and m["flights"] > 3
+    assert {f["type"] for f in m["flights_list"]} <= {"A320", "E190"}
     with pytest.raises(InputError, match="flight_levels"):  # FL450 is above an A320's ceiling
         make_scenario("flow", make_rng(0), fleet="A320", duration=300, warmup=0)
