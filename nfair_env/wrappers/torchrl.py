@@ -416,10 +416,7 @@ class NfairTorchRLVectorEnv(EnvBase):
                             "done": t(ended[..., None].copy(), device=dev),
                             "terminated": t(term[..., None].copy(), device=dev),
                             "truncated": t(trunc[..., None].copy(), device=dev)}, batch_size=(b, n), device=dev)
-        if self.safety_info:
-            zero = np.zeros((b, n))
-            group["info"] = _safety_info(zero if los is None else los, self.venv.config.substeps,
-                                         zero if outcome is None else outcome, dev)
+        self._add_safety_info(group, los, outcome)
         out = {GROUP: group, "done": t(ended.all(axis=1, keepdims=True), device=dev),
                "terminated": t(term.all(axis=1, keepdims=True), device=dev),
                "truncated": t(trunc.all(axis=1, keepdims=True), device=dev)}
@@ -451,6 +448,13 @@ class NfairTorchRLVectorEnv(EnvBase):
             obs = obs * self._mask[..., None]
         return self._out(obs)
 
+    def _add_safety_info(self, group: TensorDict, los: np.ndarray | None, outcome: np.ndarray | None) -> None:
+        """Put the step's safety infos (LoS share, outcome flags; zeros without a step) into ``group``."""
+        if self.safety_info:
+            zero = np.zeros(self._term.shape)
+            group["info"] = _safety_info(zero if los is None else los, self.venv.config.substeps,
+                                         zero if outcome is None else outcome, self.device)
+
     def _flow_out(self, obs: np.ndarray, los: np.ndarray | None = None,
                   outcome: np.ndarray | None = None) -> TensorDict:
         """Flows: per-slot flags of this step only, root flags from each copy's episode end."""
@@ -462,10 +466,7 @@ class NfairTorchRLVectorEnv(EnvBase):
                             "done": t((term | trunc)[..., None].copy(), device=dev),
                             "terminated": t(term[..., None].copy(), device=dev),
                             "truncated": t(trunc[..., None].copy(), device=dev)}, batch_size=(b, n), device=dev)
-        if self.safety_info:
-            zero = np.zeros((b, n))
-            group["info"] = _safety_info(zero if los is None else los, self.venv.config.substeps,
-                                         zero if outcome is None else outcome, dev)
+        self._add_safety_info(group, los, outcome)
         out = {GROUP: group, "done": t(over.copy(), device=dev),
                "terminated": t(over & ~trunc.any(axis=1, keepdims=True), device=dev),
                "truncated": t(over & trunc.any(axis=1, keepdims=True), device=dev)}
