@@ -16,6 +16,7 @@ from nfair_env.conflicts import detect
 from nfair_env.dynamics import limit_violations, step_dynamics, wrap_angle
 from nfair_env.scenarios import make_scenario
 from nfair_env.sim.state import ScenarioBatch, Traffic
+from batch_traffic import advance, start_traffic
 
 DATA = json.loads((Path(__file__).parent / "data" / "bluesky_mvp_cases.json").read_text())
 CASES = DATA["cases"]
@@ -195,19 +196,10 @@ def test_options_validation(kw, field):
 # ------------------------------------------------------------------------------ the policy
 def _traffic(scenarios: list, sb: ScenarioBatch) -> Traffic:
     """A Traffic of B copies at their scenarios' starts (cruise speed, level)."""
-    b, n = sb.n_envs, sb.n_aircraft
-    return Traffic(pos=sb.start_pos.copy(), heading=wrap_angle(sb.start_heading.copy()), u=sb.limits.u_desired.copy(),
-                   w=np.zeros((b, n)), omega=np.zeros((b, n)), active=np.ones((b, n), bool), goal=sb.goal_pos.copy(),
-                   goal_heading=sb.goal_heading.copy(), time=np.zeros(b), steps=np.zeros(b, np.int64),
-                   age=np.zeros((b, n), np.int64))
+    return start_traffic(sb)
 
 
-def _advance(tr: Traffic, c: np.ndarray, dt: float) -> None:
-    tr.u, tr.w, tr.omega = c[..., 0], c[..., 1], c[..., 2]
-    tr.pos, tr.heading = step_dynamics(tr.pos, tr.heading, tr.u, tr.w, tr.omega, dt)
-    tr.time += dt
-    tr.steps += 1
-    tr.age += 1
+_advance = advance
 
 
 def _atc_scenarios(seeds, n=5):

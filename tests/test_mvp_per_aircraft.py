@@ -7,26 +7,14 @@ import numpy as np
 import pytest
 
 from baselines.mvp import MVPOptions, MVPPolicy
-from nfair_env.dynamics import step_dynamics, wrap_angle
 from nfair_env.scenarios import make_scenario
-from nfair_env.sim.state import ScenarioBatch, Traffic
+from nfair_env.sim.state import ScenarioBatch
+from batch_traffic import advance, start_traffic
 from nfair_env.units import NM
 
 
-def _traffic(sb: ScenarioBatch) -> Traffic:
-    b, n = sb.n_envs, sb.n_aircraft
-    return Traffic(pos=sb.start_pos.copy(), heading=wrap_angle(sb.start_heading.copy()), u=sb.limits.u_desired.copy(),
-                   w=np.zeros((b, n)), omega=np.zeros((b, n)), active=np.ones((b, n), bool), goal=sb.goal_pos.copy(),
-                   goal_heading=sb.goal_heading.copy(), time=np.zeros(b), steps=np.zeros(b, np.int64),
-                   age=np.zeros((b, n), np.int64))
-
-
-def _advance(tr: Traffic, c: np.ndarray, dt: float) -> None:
-    tr.u, tr.w, tr.omega = c[..., 0], c[..., 1], c[..., 2]
-    tr.pos, tr.heading = step_dynamics(tr.pos, tr.heading, tr.u, tr.w, tr.omega, dt)
-    tr.time += dt
-    tr.steps += 1
-    tr.age += 1
+_traffic = start_traffic
+_advance = advance
 
 
 def _batch(seeds=(1, 2, 3), n=8, density=30.0):

@@ -24,6 +24,17 @@ def random_actions(env, rng):
     return {a: rng.uniform(-1, 1, 3).astype(np.float32) for a in live}
 
 
+def _train_once(algo):
+    """One training iteration, then stop; (the env-runner metrics, agent steps sampled)."""
+    try:
+        result = algo.train()
+    finally:
+        algo.stop()
+    er = result["env_runners"]
+    steps = er["num_agent_steps_sampled"]
+    return er, sum(steps.values()) if isinstance(steps, dict) else steps
+
+
 def test_all_is_true_when_terminate_and_truncate_share_a_step():
     env = NfairMultiAgentEnv({"scenario": arrive_at_step_six(), "max_cycles": ARRIVAL_STEP})
     check_multiagent_environments(env)
@@ -81,13 +92,7 @@ def test_ppo_one_iteration_two_env_runners(ray_local):
     config = shared_policy_ppo_config({"scenario": arrive_at_step_six(), "max_cycles": ARRIVAL_STEP},
                                       num_env_runners=2, train_batch_size=300, minibatch_size=100, num_epochs=1)
     algo = config.build_algo()
-    try:
-        result = algo.train()
-    finally:
-        algo.stop()
-    er = result["env_runners"]
-    steps = er["num_agent_steps_sampled"]
-    steps = sum(steps.values()) if isinstance(steps, dict) else steps
+    er, steps = _train_once(algo)
     assert steps >= 300 * 3  # 3 aircraft fly every step of an episode
     assert er["num_episodes"] >= 300 // ARRIVAL_STEP  # every episode is ARRIVAL_STEP env steps long
     assert np.isfinite(er["episode_return_mean"])
@@ -162,11 +167,5 @@ def test_flows_shared_policy_ppo_trains_one_iteration(ray_local):
     """One PPO iteration on a short flow (flights joining and leaving within RLlib's episodes)."""
     cfg = {"scenario": "flow", "density": 40.0, "radius": 25 * 1852.0, "duration": 120.0, "warmup": 0.0}
     algo = shared_policy_ppo_config(cfg, train_batch_size=300, minibatch_size=100, num_epochs=1).build_algo()
-    try:
-        result = algo.train()
-    finally:
-        algo.stop()
-    er = result["env_runners"]
-    steps = er["num_agent_steps_sampled"]
-    steps = sum(steps.values()) if isinstance(steps, dict) else steps
+    er, steps = _train_once(algo)
     assert steps >= 300 and np.isfinite(er["episode_return_mean"])
