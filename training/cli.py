@@ -93,7 +93,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def cmd_train(args: argparse.Namespace) -> int:
-    from .train import run_train
+    from .train_cli import run_train
 
     return int(run_train(args) or 0)
 
@@ -229,7 +229,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     t = sub.add_parser("train", help="train a PPO/SAC policy (optionally residual on NF)")
     try:
-        from .train import add_train_arguments
+        from .train_cli import add_train_arguments
 
         add_train_arguments(t)
     except ImportError as exc:  # training extras not installed: say so whatever the options

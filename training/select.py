@@ -29,7 +29,7 @@ from nfair_env.validation import InputError
 
 from .models import embedded_meta, is_complete_model, read_sidecar, sidecar_path
 from .safe_load import weights_path
-from .train import list_checkpoints
+from .checkpoints import list_checkpoints
 
 
 def _score(res: dict[str, Any]) -> dict[str, float]:
