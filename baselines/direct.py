@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from nfair_env.dynamics import clip_controls, controls_to_actions, wrap_angle
+from nfair_env.dynamics import clip_controls, flying_actions, wrap_angle
 from nfair_env.scenarios.base import Scenario
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.state import TrafficState
@@ -91,9 +91,7 @@ class DirectPolicy:
             sc = SimpleNamespace(limits=slot_limits(env), dt=sc.dt, target_radius=sc.target_radius,
                                  arrival_radius=sc.arrival_radius)
         c = self.controls(traffic, sc, sc.dt * substeps)
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], sc.limits)
-        actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
-        return actions_dict(env, actions)
+        return actions_dict(env, flying_actions(c, sc.limits, traffic.active))
 
 
 #: Half-angle of the final-approach cone of ``direct_guidance(approach="line")``: tan(30 deg).

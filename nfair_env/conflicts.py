@@ -49,7 +49,7 @@ from scipy.spatial import cKDTree
 
 from .sim.kernels import DENSE_MAX_N as _DENSE_MAX_N
 from .sim.kernels import horizontal_cpa, horizontal_distance, in_collision
-from .sim.kernels import normalised_separation as _normalised_separation
+from .sim.kernels import offset_separation, pair_zone
 
 __all__ = [
     "ConflictResult",
@@ -184,7 +184,7 @@ def _pair_max(v: float | np.ndarray, i: np.ndarray, j: np.ndarray) -> float | np
     """The pair's (larger) value of a per-aircraft quantity."""
     if isinstance(v, float):
         return v
-    return np.maximum(v.take(i), v.take(j))
+    return pair_zone(v.take(i), v.take(j))
 
 
 def _vmax(v: float | np.ndarray) -> float:
@@ -502,12 +502,7 @@ def normalised_separation(
     Returns:
         (...,) float64 array (dimensionless).
     """
-    a = np.asarray(pos_i, dtype=np.float64)
-    b = np.asarray(pos_j, dtype=np.float64)
-    dx = b[..., 0] - a[..., 0]
-    dy = b[..., 1] - a[..., 1]
-    dz = b[..., 2] - a[..., 2]
-    return _normalised_separation(_horizontal_distance(dx, dy), dz, sh, sv)
+    return offset_separation(np.asarray(pos_j, dtype=np.float64) - np.asarray(pos_i, dtype=np.float64), sh, sv)
 
 
 def pair_separation(

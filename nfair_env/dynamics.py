@@ -172,6 +172,23 @@ def controls_to_actions(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits:
     return np.minimum(np.maximum(np.stack([a0, a1, a2], axis=-1), -1.0), 1.0).astype(np.float32)
 
 
+def flying_actions(controls: np.ndarray, limits: AircraftLimits, active: np.ndarray) -> np.ndarray:
+    """(..., N, 3) float32 actions of packed controls, 0 where an aircraft is not flying.
+
+    What a policy's ``controls`` become before a step: :func:`controls_to_actions` of
+    ``[u, w, omega]``, with the slots that are not flying set to 0.
+
+    Args:
+        controls: (..., N, 3) physical controls ``[u, w, omega]`` (length/time, length/time,
+            rad/time). limits: :class:`AircraftLimits` (N,) or a batched ``BatchLimits`` (B, N).
+        active: (..., N) bool, the flying aircraft.
+    """
+    c = np.asarray(controls)
+    actions = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], limits)
+    actions[~np.asarray(active, dtype=bool)] = 0.0
+    return actions
+
+
 def flight_path_angle(u: np.ndarray, w: np.ndarray) -> np.ndarray:
     """alpha = atan(w / |u|) in rad (0 where u = w = 0; +/- pi/2 where u = 0, w != 0)."""
     return np.arctan2(w, np.abs(u))

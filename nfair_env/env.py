@@ -20,7 +20,7 @@ from .sim.batch import OUTCOME_NAMES, Simulator, StepOutput
 from .sim.kernels import DENSE_MAX_N  # noqa: F401  (re-exported: the dense/sparse threshold)
 from .global_state import global_state_from, state_space
 from .state import TrafficState
-from .validation import InputError, require_action_values
+from .validation import InputError, require_action_values, require_int
 
 if TYPE_CHECKING:  # pragma: no cover
     from .sim.flights import _CopyLog
@@ -555,9 +555,7 @@ class NfairParallelEnv(ParallelEnv):
 
     def set_max_steps(self, max_steps: int) -> None:
         """Override the truncation horizon (env steps) of the current and all later episodes."""
-        if isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer >= 1, got {max_steps!r}")
-        self.sim.set_max_steps(int(max_steps))
+        self.sim.set_max_steps(require_int("max_steps", max_steps, min_value=1))
 
     # ------------------------------------------------------------------ scoring
     def episode_metrics(self) -> EpisodeMetrics:

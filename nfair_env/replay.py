@@ -49,13 +49,7 @@ import numpy as np
 
 from .conflicts import detect, pair_separation
 from .fileio import write_text_atomic
-from .sim.kernels import (
-    DENSE_MAX_N,
-    horizontal_distance,
-    in_los,
-    normalised_separation,
-    pair_zone,
-)
+from .sim.kernels import DENSE_MAX_N, in_los, offset_separation, pair_zone, velocity
 from .units import DEG, FL, FPM, KT, NM
 
 __all__ = [
@@ -189,7 +183,7 @@ def los_events(pos: np.ndarray, fly: np.ndarray, sep_h: np.ndarray, sep_v: np.nd
                 zh = pair_zone(sh[:, :, None], sh[:, None, :])
                 zv = pair_zone(sv[:, :, None], sv[:, None, :])
             d = p[:, None, :, :] - p[:, :, None, :]  # [r, i, j] = q_j - q_i
-            s = normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], zh, zv)
+            s = offset_separation(d, zh, zv)
             f = fly[a:a + rows]
             los = in_los(s) & f[:, :, None] & f[:, None, :] & upper
             r, i, j = np.nonzero(los)
@@ -239,7 +233,7 @@ def _frame_flags(h: dict[str, np.ndarray], fly: np.ndarray, rows: np.ndarray, se
         if act.size < 2:
             continue
         hd, u = h["heading"][r, act], h["u"][r, act]
-        vel = np.stack([u * np.cos(hd), u * np.sin(hd), h["w"][r, act]], axis=-1)
+        vel = velocity(u, hd, h["w"][r, act])
         sh, sv = (sep_h[r], sep_v[r]) if sep_h.ndim == 2 else (sep_h, sep_v)
         res = detect(h["pos"][r, act], vel, sh[act], sv[act], lookahead)
         if res.n_conflicts:

@@ -6,6 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .sim.kernels import velocity
+
 
 @dataclass
 class TrafficState:
@@ -53,7 +55,7 @@ class TrafficState:
     @property
     def vel(self) -> np.ndarray:
         """(N, 3) current velocity [u cos(phi), u sin(phi), w] (length/time)."""
-        return np.stack([self.u * np.cos(self.heading), self.u * np.sin(self.heading), self.w], axis=-1)
+        return velocity(self.u, self.heading, self.w)
 
     def copy(self) -> "TrafficState":
         return TrafficState(

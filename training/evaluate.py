@@ -186,7 +186,7 @@ def run_batch(
     scenario of ``parallel_env(...).reset(seed=s_b)``), with ``autoreset_mode="disabled"``
     so a finished copy stays finished, and stepped together until every copy's episode is
     over. Actions: ``policy.controls(sim.traffic, sim.scenarios)`` (B, N, 3) physical
-    [u, w, omega] through :func:`nfair_env.dynamics.controls_to_actions` (zeros where
+    [u, w, omega] through :func:`nfair_env.dynamics.flying_actions` (zeros where
     inactive); a policy whose ``controls`` takes ``sim`` gets ``sim=`` (the Simulator, for
     its observations: a learned schedule). Metrics: ``sim.last_episode_metrics[b]``, taken on the step copy b ended.
 
@@ -211,7 +211,7 @@ def run_batch(
     """
     import nfair_env
     from nfair_env.config import EnvConfig
-    from nfair_env.dynamics import controls_to_actions
+    from nfair_env.dynamics import flying_actions
     from nfair_env.sim import Simulator
 
     seeds = [int(s) for s in seeds]
@@ -235,8 +235,7 @@ def run_batch(
         c = policy.controls(tr, sb, **kw)  # every policy holds its controls for sb.hold_time (dt x substeps)
         if observer is not None:
             observer(sim, policy)
-        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
-        a[~tr.active] = 0.0
+        a = flying_actions(c, sb.limits, tr.active)
         done |= sim.step(a).episode_over
         steps += 1
     if not done.all():  # pragma: no cover - guarded by the simulator's truncation

@@ -128,13 +128,10 @@ def is_batched(policy: Any) -> bool:
 
 def batch_reference_actions(policy: Any, sim: Any) -> np.ndarray:
     """(B, N, 3) actions of a batched policy for every copy of ``sim`` (zeros where not flying)."""
-    from nfair_env.dynamics import controls_to_actions
+    from nfair_env.dynamics import flying_actions
 
     tr = sim.traffic
-    c = policy.controls(tr, sim.scenarios)
-    a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sim.scenarios.limits).astype(np.float64)
-    a *= tr.active[..., None]
-    return a
+    return flying_actions(policy.controls(tr, sim.scenarios), sim.scenarios.limits, tr.active).astype(np.float64)
 
 
 # ---------------------------------------------------------------------- composition

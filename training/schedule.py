@@ -199,13 +199,10 @@ class _ScheduleCore:
 
     def controls(self, sim: Any, choice: np.ndarray) -> np.ndarray:
         """(B, N) choice indices -> (B, N, 3) env actions of the base resolver with them."""
-        from nfair_env.dynamics import controls_to_actions
+        from nfair_env.dynamics import flying_actions
 
-        tr, sb = sim.traffic, sim.scenarios
         c = self.resolver_controls(sim, choice)
-        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits).astype(np.float64)
-        a *= np.asarray(tr.active, bool)[..., None]
-        return a
+        return flying_actions(c, sim.scenarios.limits, sim.traffic.active).astype(np.float64)
 
     def resolver_controls(self, sim: Any, choice: np.ndarray) -> np.ndarray:
         """(B, N) choice indices -> (B, N, 3) physical controls of the base resolver with them."""

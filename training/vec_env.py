@@ -174,8 +174,7 @@ class NfairVecEnv(VecEnv):
         from nfair_env.config import EnvConfig, split_kwargs
         from nfair_env.validation import require_int
 
-        if isinstance(n_envs, bool) or not isinstance(n_envs, (int, np.integer)) or n_envs < 1:
-            raise ValueError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        require_int("n_envs", n_envs, min_value=1)
         self.decision_every = require_int("decision_every", decision_every, min_value=1, max_value=10_000)
         self.env_kwargs = dict(env_kwargs or {})
         cfg_kw, options = split_kwargs(self.env_kwargs)

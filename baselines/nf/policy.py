@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from nfair_env.dynamics import clip_controls, controls_to_actions
+from nfair_env.dynamics import clip_controls, flying_actions
 from nfair_env.scenarios.base import Scenario
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.state import TrafficState
@@ -383,9 +383,7 @@ class NFPolicy:
         traffic = env.traffic
         scenario = env.scenario
         ctrl = self.controls(traffic, scenario)
-        actions = controls_to_actions(ctrl[:, 0], ctrl[:, 1], ctrl[:, 2], scenario.limits)
-        actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
-        return actions_dict(env, actions)
+        return actions_dict(env, flying_actions(ctrl, scenario.limits, traffic.active))
 
 
 #: The ATC preset's NF sensing radius, m (20 NM), chosen on the validation seeds atc5-val

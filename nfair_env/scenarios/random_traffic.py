@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from ..sim.kernels import horizontal_distance, normalised_separation
 from ..aircraft import Fleet
+from ..sim.kernels import offset_separation
 from ..validation import InputError, describe, require_array, require_int, require_positive, require_real
 from .base import MAX_AIRCRAFT, Scenario, Workspace
 from .builder import build_scenario, check_overrides
@@ -18,8 +18,7 @@ MAX_TRIES = 200
 
 
 def _normalised_sep(a: np.ndarray, b: np.ndarray, sh: float, sv: float) -> np.ndarray:
-    d = b - a
-    return normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], sh, sv)
+    return offset_separation(b - a, sh, sv)
 
 
 #: _has_conflict_ahead first looks among this many aircraft (a conflict there is one of all).

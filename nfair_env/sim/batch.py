@@ -42,9 +42,9 @@ from ..metrics import SEPARATION_CAP, EpisodeMetrics, MetricsAccumulator
 from ..observations import build_observations, observation_size
 from ..rewards import TERM_INDEX, RewardAccumulator
 from ..scenarios import Scenario, make_scenario
-from .kernels import DENSE_MAX_N, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
+from .kernels import DENSE_MAX_N, in_collision, in_los, normalised_separation, offset_separation, pair_zone
 from ..surveillance import BroadcastPicture
-from ..validation import require_action_values
+from ..validation import require_action_values, require_int
 from .flights import FlightLog
 from .rng import make_rng
 from .scratch import Scratch
@@ -171,8 +171,7 @@ class Simulator:
         scenario_options: dict[str, Any] | None = None,
         autoreset_mode: str = "next_step",
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        num_envs = require_int("num_envs", num_envs, min_value=1)
         if autoreset_mode not in AUTORESET_MODES:
             raise ValueError(f"autoreset_mode must be one of {AUTORESET_MODES}, got {autoreset_mode!r}")
         self.config = config if config is not None else EnvConfig()
@@ -279,9 +278,7 @@ class Simulator:
 
         ``None`` restores the config's / scenarios' horizon from the next reset on.
         """
-        if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, (int, np.integer))
-                                      or max_steps < 1):
-            raise ValueError(f"max_steps must be None or an integer >= 1, got {max_steps!r}")
+        max_steps = require_int("max_steps", max_steps, min_value=1, allow_none=True)
         self.max_steps_override = None if max_steps is None else int(max_steps)
         if max_steps is not None:
             self.scenarios.max_steps[:] = int(max_steps)
@@ -805,8 +802,7 @@ class Simulator:
             p = sc.start_pos[f]
             if busy.size or placed_f:
                 d = pos - p
-                s = normalised_separation(horizontal_distance(d[:, 0], d[:, 1]), d[:, 2],
-                                          pair_zone(sh, sc.sep_h[f]), pair_zone(sv, sc.sep_v[f]))
+                s = offset_separation(d, pair_zone(sh, sc.sep_h[f]), pair_zone(sv, sc.sep_v[f]))
                 if s.size and in_los(float(s.min())):
                     continue  # its entry is inside a protected zone: it waits
             if not free:
@@ -970,9 +966,8 @@ class Simulator:
                                           np.full(max_tries, rg[2])], axis=-1)
                 others = np.flatnonzero(tr.active[b])
                 d = tr.pos[b, others][None, :, :] - start[:, None, :]
-                sep = normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2],
-                                            pair_zone(sc.sep_h[i], sc.sep_h[others]),
-                                            pair_zone(sc.sep_v[i], sc.sep_v[others]))
+                sep = offset_separation(d, pair_zone(sc.sep_h[i], sc.sep_h[others]),
+                                        pair_zone(sc.sep_v[i], sc.sep_v[others]))
                 ok = (sep >= 2.0).all(axis=1) & sc.workspace.contains(start) & sc.workspace.contains(goal)
                 if not ok.any():
                     continue

@@ -32,7 +32,8 @@ from typing import Any
 import numpy as np
 
 from ..units import FT, NM
-from .kernels import horizontal_distance, in_los, normalised_separation, on_vertical_boundary, pair_zone
+from .kernels import (horizontal_distance, in_los, normalised_separation, offset_separation, on_vertical_boundary,
+                      pair_zone)
 
 #: NMAC: horizontal and vertical distance below which a pair is a near mid-air collision (m).
 NMAC_H = 500 * FT
@@ -225,7 +226,7 @@ class FlightLog:
         if lp.shape[0]:
             d = p[lp[:, 1]] - p[lp[:, 0]]
             zone_h, zone_v = pair_zone(shl[lp[:, 0]], shl[lp[:, 1]]), pair_zone(svl[lp[:, 0]], svl[lp[:, 1]])
-            s_l = normalised_separation(horizontal_distance(d[:, 0], d[:, 1]), d[:, 2], zone_h, zone_v)
+            s_l = offset_separation(d, zone_h, zone_v)
             lp = lp[in_los(s_l)]
         f_n = log.n_flights
         for kind, pairs in (("conflict", cp), ("los", lp)):

@@ -1,6 +1,7 @@
-"""The pairwise kernels, each written once: normalised separation, LoS, collision, CPA.
+"""The core kernels, each written once: velocity, pair zone, normalised separation, LoS,
+collision, CPA.
 
-Used by the simulator step, the observations, the scenario families, rendering and
+Used by the simulator step, the observations, the scenario families, rendering, the replay and
 :func:`nfair_env.conflicts.detect`. All functions are elementwise over leading axes, so they
 serve dense per-copy matrices ``(B, N, N)`` and sparse pair lists ``(P,)`` alike.
 
@@ -25,7 +26,25 @@ def horizontal_distance(dx: np.ndarray, dy: np.ndarray) -> np.ndarray:
     return np.hypot(dx, dy)
 
 
-def normalised_separation(dh: np.ndarray, dz: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray,
+def velocity(u: np.ndarray, heading: np.ndarray, w: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """(..., 3) velocity ``[u cos(phi), u sin(phi), w]`` (length/time) of aircraft states.
+
+    Args:
+        u: (...,) horizontal speeds (length/time). heading: (...,) headings phi (rad,
+            counter-clockwise from +x). w: (...,) vertical speeds (length/time).
+        out: optional (..., 3) array for the result (default: a new one of the inputs' dtype,
+            ``np.result_type(u, heading, w)``).
+    """
+    if out is None:
+        shape = np.broadcast_shapes(np.shape(u), np.shape(heading), np.shape(w))
+        out = np.empty(shape + (3,), dtype=np.result_type(u, heading, w))
+    np.multiply(u, np.cos(heading), out=out[..., 0])
+    np.multiply(u, np.sin(heading), out=out[..., 1])
+    out[..., 2] = w
+    return out
+
+
+def normalised_separation(dh: np.ndarray, dz: np.ndarray, sep_h: np.ndarray | float, sep_v: np.ndarray | float,
                           out: np.ndarray | None = None, work: np.ndarray | None = None) -> np.ndarray:
     """(...,) ``s = max(d_h / S_h, |dz| / S_v)`` (dimensionless; < 1 is a loss of separation).
 
@@ -44,6 +63,21 @@ def normalised_separation(dh: np.ndarray, dz: np.ndarray, sep_h: np.ndarray, sep
     t = np.abs(dz, out=work)
     np.divide(t, sep_v, out=t)
     return np.maximum(out, t, out=out)
+
+
+def offset_separation(d: np.ndarray, sep_h: np.ndarray | float, sep_v: np.ndarray | float) -> np.ndarray:
+    """(...,) normalised separation of relative positions: positions to ``s_ij``.
+
+    Args:
+        d: (..., 3) relative positions ``q_j - q_i`` (length units).
+        sep_h, sep_v: the pairs' zone (:func:`pair_zone` of the two aircraft's), > 0,
+            broadcastable to ``d[..., 0]`` (length units).
+
+    Returns:
+        (...,) ``s = max(hypot(dx, dy) / S_h, |dz| / S_v)`` (dimensionless; :func:`in_los` below 1),
+        the :func:`normalised_separation` of :func:`horizontal_distance`.
+    """
+    return normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], sep_h, sep_v)
 
 
 #: Relative tolerance of a zone's boundary. Flight levels in metres are not exact: FL300 -
@@ -89,7 +123,12 @@ def in_collision(dh: np.ndarray, dz: np.ndarray, contact: np.ndarray) -> np.ndar
 
 
 def pair_zone(sep_i: np.ndarray, sep_j: np.ndarray) -> np.ndarray:
-    """The pair's zone dimension: the larger of the two aircraft's values."""
+    """(...,) the pairs' zone dimension ``max(S_i, S_j)``: the larger of the two aircraft's values.
+
+    Args:
+        sep_i, sep_j: broadcastable per-aircraft zone radii or half-heights (length units), e.g.
+            ``sep_h[:, None]`` and ``sep_h[None, :]`` for an (N, N) matrix of pairs.
+    """
     return np.maximum(sep_i, sep_j)
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..validation import require_seed
+
 
 def make_rng(seed: int | None = None) -> np.random.Generator:
     """A ``numpy`` generator seeded with ``seed`` (an int >= 0) or fresh entropy (None).
@@ -16,6 +18,5 @@ def make_rng(seed: int | None = None) -> np.random.Generator:
     Raises:
         ValueError: ``seed`` is not None and not an integer >= 0.
     """
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise ValueError(f"seed must be None or an integer >= 0, got {seed!r}")
-    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(None if seed is None else int(seed))))
+    seed = require_seed(seed)
+    return np.random.Generator(np.random.PCG64(np.random.SeedSequence(seed)))

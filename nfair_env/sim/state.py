@@ -22,6 +22,7 @@ from typing import Sequence
 import numpy as np
 
 from ..scenarios.base import AircraftLimits, Scenario
+from .kernels import velocity
 
 
 @dataclass
@@ -97,11 +98,7 @@ class Traffic:
     @property
     def vel(self) -> np.ndarray:
         """(B, N, 3) velocity [u cos(phi), u sin(phi), w] (length/time)."""
-        out = np.empty(self.pos.shape)
-        np.multiply(self.u, np.cos(self.heading), out=out[..., 0])
-        np.multiply(self.u, np.sin(self.heading), out=out[..., 1])
-        out[..., 2] = self.w
-        return out
+        return velocity(self.u, self.heading, self.w, out=np.empty(self.pos.shape))
 
     def copy(self) -> "Traffic":
         out = Traffic(**{f.name: np.array(getattr(self, f.name), copy=True) for f in fields(self)})
