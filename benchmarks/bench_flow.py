@@ -126,7 +126,7 @@ def time_nfair(n: int, density: float, policy_name: str, steps: int, warm: int, 
     """Median ms per env step of ``policy_name`` on flow traffic holding ~n airborne (one copy)."""
     from baselines.registry import make_reference_policy
     from nfair_env.config import EnvConfig
-    from nfair_env.dynamics import controls_to_actions
+    from nfair_env.dynamics import flying_actions
     from nfair_env.sim import Simulator
     from nfair_env.sim.flights import FlightLog
 
@@ -147,9 +147,7 @@ def time_nfair(n: int, density: float, policy_name: str, steps: int, warm: int, 
             tr = sim.traffic
             c = pol.controls(tr, sb)
             t1 = _clock()
-            a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
-            a[~tr.active] = 0.0
-            sim.step(a)
+            sim.step(flying_actions(c, sb.limits, tr.active))
             t2 = _clock()
             if k >= warm:
                 rows.append((t2 - t0, t1 - t0, timers["metrics"].total, timers["observe"].total))

@@ -193,23 +193,15 @@ def run_train(args: argparse.Namespace) -> int:
         if args.residual
         else None
     )
+    # the TrainConfig fields that are options of the same name
+    same = "algo scenario timesteps seed n_envs decision_every schedule cooperation eval_every eval_episodes"
+    same += " checkpoint_every eval_suite"
     config = TrainConfig(
-        algo=args.algo,
-        scenario=args.scenario,
-        timesteps=args.timesteps,
-        seed=args.seed,
-        n_envs=args.n_envs,
+        **{k: getattr(args, k) for k in same.split()},
         env_kwargs=env_kwargs,
-        decision_every=args.decision_every,
         reference=reference,
         residual=residual,
-        schedule=args.schedule,
-        cooperation=args.cooperation,
-        eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes,
-        checkpoint_every=args.checkpoint_every,
         algo_kwargs=algo_kwargs,
-        eval_suite=args.eval_suite,
     )
     from .train import train
 

@@ -20,32 +20,23 @@ DEFAULT_SCENARIO = "random_atc"
 DEFAULT_ENV_KWARGS: dict[str, Any] = {"substeps": 10}
 
 
+# fmt: off
+#: PPO's SB3 settings unless ``algo_kwargs`` overrides them (``batch_size`` shrinks to divide the rollout).
+PPO_DEFAULTS: dict[str, Any] = {"n_steps": 128, "batch_size": 512, "n_epochs": 5, "learning_rate": 3e-4,
+                                "gamma": 0.99, "gae_lambda": 0.95, "clip_range": 0.2, "ent_coef": 0.0,
+                                "vf_coef": 0.5, "max_grad_norm": 0.5}
+#: SAC's SB3 settings unless ``algo_kwargs`` overrides them (``learning_starts``: 0 for a residual).
+SAC_DEFAULTS: dict[str, Any] = {"buffer_size": 200_000, "batch_size": 256, "learning_rate": 3e-4, "gamma": 0.99,
+                                "tau": 0.005, "train_freq": 1, "gradient_steps": 4, "learning_starts": 2000}
+# fmt: on
+
+
 def default_algo_kwargs(algo: str, residual: bool) -> dict[str, Any]:
-    """SB3 hyperparameters used unless overridden by ``algo_kwargs``."""
+    """SB3 hyperparameters used unless overridden by ``algo_kwargs`` (a new dict)."""
     if algo == "ppo":
-        return dict(
-            n_steps=128,
-            batch_size=512,
-            n_epochs=5,
-            learning_rate=3e-4,
-            gamma=0.99,
-            gae_lambda=0.95,
-            clip_range=0.2,
-            ent_coef=0.0,
-            vf_coef=0.5,
-            max_grad_norm=0.5,
-        )
+        return dict(PPO_DEFAULTS)
     if algo == "sac":
-        return dict(
-            buffer_size=200_000,
-            batch_size=256,
-            learning_rate=3e-4,
-            gamma=0.99,
-            tau=0.005,
-            train_freq=1,
-            gradient_steps=4,
-            learning_starts=0 if residual else 2000,
-        )
+        return {**SAC_DEFAULTS, "learning_starts": 0 if residual else 2000}
     raise ValueError(f"algo must be 'ppo' or 'sac', got {algo!r}")
 
 
