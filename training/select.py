@@ -6,7 +6,11 @@ the test suites), writes ``RUN_DIR/selection.json`` and copies the best one to
 ``RUN_DIR/best_model.zip`` (+ sidecar). Best = highest mean path efficiency among the
 candidates with no collisions and no more LoS events than the suite's reference on the same
 seeds (NF; MVP on flow suites, ``training.suites.SUITE_REFERENCE``) (if none qualifies: the
-fewest LoS, then the highest efficiency). Incomplete checkpoints (a zip
+fewest LoS, then the highest efficiency). A suite whose criterion is "los"
+(``training.suites.SUITE_CRITERION``: where the reference has LoS to remove) ranks instead by
+the fewest LoS among the collision-free candidates whose arrival rate is at least the
+reference's less ``ARRIVAL_SLACK`` (so a policy cannot buy fewer LoS by sending flights out of
+the airspace), then by path efficiency. Incomplete checkpoints (a zip
 without metadata, left by a kill during a save of an older version) are skipped.
 
 ``--from-log`` scores the checkpoints from the run's own periodic evaluations
@@ -32,9 +36,28 @@ from .safe_load import weights_path
 from .train import list_checkpoints
 
 
+#: "los" criterion: the arrival-rate shortfall against the reference a candidate may have.
+ARRIVAL_SLACK = 0.02
+
+
+#: Flow metrics kept beside the env's scores where a suite's episodes have them.
+FLOW_SCORES = ("los_per_flight_hour", "arrival_share", "mean_extra_distance")
+
+
 def _score(res: dict[str, Any]) -> dict[str, float]:
     s = res["summary"]
-    return {k: s[k]["mean"] for k in ("mean_path_efficiency", "los_count", "collisions", "arrival_rate")}
+    out = {k: s[k]["mean"] for k in ("mean_path_efficiency", "los_count", "collisions", "arrival_rate")}
+    out.update({k: s[k]["mean"] for k in FLOW_SCORES if isinstance(s.get(k), dict)})
+    return out
+
+
+def _los_arrival(r: dict[str, Any], flow: bool) -> tuple[float, float]:
+    """(LoS, arrival) of a candidate: per flight hour and share of ended flights where ``flow``
+    (every candidate has the flow metrics: scored by re-running), else the env's LoS count and
+    arrival rate (scores read from a training log)."""
+    if flow:
+        return float(r["los_per_flight_hour"]), float(r.get("arrival_share") or 0.0)
+    return float(r["los_count"]), float(r["arrival_rate"] or 0.0)
 
 
 def _log_scores(run: Path, suite: str) -> dict[int, dict[str, float]]:
@@ -68,7 +91,7 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
             warnings.warn(f"{final}: incomplete or unreadable model, skipped", stacklevel=2)
     if not cands:
         raise InputError("run", f"{run}: no complete checkpoints or model.zip to select from")
-    from .suites import SUITE_REFERENCE
+    from .suites import SUITE_CRITERION, SUITE_REFERENCE
 
     ref_name = SUITE_REFERENCE.get(suite, "nf")
     nf = _score(evaluate_suite(ref_name, suite, progress=progress))
@@ -88,9 +111,17 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
     if not rows:
         raise InputError("run", f"{run}: no checkpoint has an evaluation on {suite} in eval_log.jsonl "
                                 "(train with --eval-suite, or select without --from-log)")
-    ok = [r for r in rows if r["collisions"] == 0 and r["los_count"] <= nf["los_count"]]
-    pool = ok or sorted(rows, key=lambda r: r["los_count"])[:1]
-    best = max(pool, key=lambda r: (r["mean_path_efficiency"] or 0.0))
+    criterion = SUITE_CRITERION.get(suite, "efficiency")
+    if criterion == "los":
+        flow = all(r.get("los_per_flight_hour") is not None for r in [*rows, nf])
+        ref_arrival = _los_arrival(nf, flow)[1]
+        ok = [r for r in rows if r["collisions"] == 0 and _los_arrival(r, flow)[1] >= ref_arrival - ARRIVAL_SLACK]
+        pool = ok or rows
+        best = min(pool, key=lambda r: (_los_arrival(r, flow)[0], -(r["mean_path_efficiency"] or 0.0)))
+    else:
+        ok = [r for r in rows if r["collisions"] == 0 and r["los_count"] <= nf["los_count"]]
+        pool = ok or sorted(rows, key=lambda r: r["los_count"])[:1]
+        best = max(pool, key=lambda r: (r["mean_path_efficiency"] or 0.0))
     src = run / best["model"]
     meta = read_sidecar(src, warn=False)
     # the zip holds its metadata, so best_model.zip is complete the moment it appears
@@ -108,6 +139,7 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
     else:
         write_json_atomic(sidecar_path(run / "best_model.zip"), meta, indent=2)
     out = {"suite": suite, "nf": nf, "reference": ref_name, "candidates": rows, "best": best, "qualified": bool(ok),
+           "criterion": criterion,
            "from_log": from_log}
     write_json_atomic(run / "selection.json", out)
     return out

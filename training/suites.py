@@ -49,10 +49,21 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
     # (test: nfair benchmark density's seeds, 30,000 onwards)
     "flow40-val": (SuiteEntry("flow", tuple(range(20000, 20004)),
                               {"density": 40.0, "radius": 60 * 1852.0, "duration": 1800.0, "warmup": 300.0}),),
+    # flows on ONE flight level (FL300) with a 20% speed spread, at density 80, where MVP starts
+    # to fail (docs/learning_flows.md): validation for the one-level models of the MVP-failure
+    # study (test: nfair benchmark density, seeds 30,000 onwards)
+    "flow1l80-val": (SuiteEntry("flow", tuple(range(20000, 20004)),
+                                {"density": 80.0, "radius": 60 * 1852.0, "duration": 1800.0, "warmup": 300.0,
+                                 "flight_levels": [300], "speed_spread": 0.2}),),
 }
 
 #: The reference a suite's selection compares LoS against: MVP on flows, the NF elsewhere.
-SUITE_REFERENCE: dict[str, str] = {"flow40-val": "mvp"}
+SUITE_REFERENCE: dict[str, str] = {"flow40-val": "mvp", "flow1l80-val": "mvp"}
+#: How a suite's selection ranks its candidates (:func:`training.select.select_best`):
+#: "efficiency" (default: the most path-efficient of those no worse than the reference on LoS)
+#: or "los" (the fewest LoS among those that deliver no fewer flights than the reference less
+#: 0.02, then the most efficient: where MVP has LoS, fewer LoS is the aim).
+SUITE_CRITERION: dict[str, str] = {"flow1l80-val": "los"}
 
 
 def _check_disjoint() -> None:
