@@ -1,6 +1,6 @@
 """Shared fixtures (the common env constructions) and the slow-test list of the fast lane.
 
-Fast lane: ``pytest -m "not slow"`` (under a minute on a 2-core machine); CI runs everything.
+Fast lane: ``pytest -m "not slow"`` (under a minute on an idle 2-core machine); CI runs everything.
 A test is marked slow either with ``@pytest.mark.slow`` in its file or by its node id in
 :data:`SLOW` below (one list, so marking does not touch the test files).
 """
@@ -14,20 +14,28 @@ import pytest
 
 import nfair_env
 
-#: The test functions that took most of the suite's time (all their parametrisations together; measured
-#: with ``pytest --durations=0`` on the 2-core machine), by node id without parameters. Together they are
-#: about 90% of the full suite's time; every parametrisation of a listed test is slow.
+#: The test functions that took most of the suite's time (all their parametrisations together, and the
+#: module fixtures only they use; measured with ``pytest -m "not slow" -n 0 --durations=200`` on the
+#: 2-core machine), by node id without parameters: every parametrisation of a listed test is slow. The
+#: fast lane keeps the rest, about 45 s of CPU time (CONTRIBUTING.md, "Tests").
 SLOW: frozenset[str] = frozenset(
     {
         "tests/test_aircraft.py::test_derived_limits_match_openap",
+        "tests/test_aircraft.py::test_speed_envelope_is_continuous_at_the_crossover",
         "tests/test_bad_inputs.py::test_huge_circle_fails_fast",
         "tests/test_cli.py::test_evaluate_and_scoreboard",
+        "tests/test_cli.py::test_user_errors_are_one_line_and_exit_2",
         "tests/test_crash_safety.py::test_kill_after_zip_before_sidecar",
         "tests/test_crash_safety.py::test_kill_before_zip_rename_leaves_no_checkpoint",
         "tests/test_crash_safety.py::test_kill_between_final_model_and_sidecar_then_evaluate_and_select",
         "tests/test_crash_safety.py::test_sac_kill_between_replay_buffer_and_checkpoint",
+        "tests/test_crash_safety.py::test_sac_resume_keeps_its_replay_buffer",
         "tests/test_crash_safety.py::test_sigterm_saves_like_ctrl_c_and_counts_only_trained_steps",
         "tests/test_density_sweep.py::test_cli_writes_every_file",
+        "tests/test_density_sweep.py::test_keep_flights_and_direct_added",
+        "tests/test_density_sweep.py::test_resume_skips_finished_runs",
+        "tests/test_density_sweep.py::test_same_demand_for_every_policy",
+        "tests/test_docs_snippets.py::test_snippets_run",
         "tests/test_dynamics.py::test_arc_matches_fine_euler",
         "tests/test_env.py::test_check_env_every_scenario",
         "tests/test_env.py::test_check_env_with_substeps_and_no_neighbours",
@@ -41,10 +49,14 @@ SLOW: frozenset[str] = frozenset(
         "tests/test_evaluate.py::test_evaluate_scenario_path_batched",
         "tests/test_evaluate.py::test_suite_results_format_and_loaders",
         "tests/test_flow_views.py::test_pettingzoo_test_set_on_flows",
+        "tests/test_flow_views.py::test_sb3_vec_env_runs_flows_and_ppo_learns",
         "tests/test_flow_views.py::test_sequential_evaluator_equals_batched_on_flows",
         "tests/test_flows.py::test_every_policy_meets_the_same_flights",
         "tests/test_flows.py::test_isotropic_lines_hold_the_density",
+        "tests/test_flows.py::test_warmup_and_logging_area_gate_the_counts",
+        "tests/test_hypothesis.py::test_random_config_valid_or_a_field_error",
         "tests/test_hypothesis.py::test_random_documents_valid_or_a_field_error",
+        "tests/test_hypothesis.py::test_random_family_options_valid_or_a_field_error",
         "tests/test_hypothesis.py::test_random_file_contents",
         "tests/test_hypothesis.py::test_round_trip_of_accepted_documents",
         "tests/test_model_security.py::test_cli_refuses_a_foreign_zip_unless_trusted",
@@ -52,13 +64,17 @@ SLOW: frozenset[str] = frozenset(
         "tests/test_model_security.py::test_results_record_the_model_hash",
         "tests/test_mvp.py::test_evaluate_encounters_and_atc5",
         "tests/test_mvp.py::test_route_factor_bounded_on_random_atc",
+        "tests/test_mvp_per_aircraft.py::test_constant_lookahead_is_the_plain_resolver",
+        "tests/test_mvp_per_aircraft.py::test_constant_three_d_mask_is_the_method",
         "tests/test_nf_aircraft.py::test_seed_10002_aircraft_0_arrives",
         "tests/test_nf_batched.py::test_batched_nf_equals_single_along_a_trajectory",
         "tests/test_nf_batched.py::test_batched_nf_on_the_vector_env_equals_single_envs",
+        "tests/test_nf_batched.py::test_per_aircraft_sensing_radius_is_each_aircrafts_own",
         "tests/test_nf_controller.py::test_direct_policy_flies_to_goal",
         "tests/test_nf_controller.py::test_head_on_same_altitude_separate_and_arrive",
         "tests/test_nf_controller.py::test_paper5_converges_without_collision",
         "tests/test_nf_controller.py::test_vertical_conflict_resolved_and_slopes_limited",
+        "tests/test_ownship.py::test_check_env_passes_without_warnings",
         "tests/test_ownship.py::test_module_prefix_imports_nfair_env",
         "tests/test_ownship.py::test_sb3_ppo_trains_a_few_hundred_steps",
         "tests/test_ownship.py::test_traffic_that_sees_the_ownship_avoids_it",
@@ -69,12 +85,17 @@ SLOW: frozenset[str] = frozenset(
         "tests/test_render.py::test_plot_episode_into_directory_with_finished_aircraft",
         "tests/test_render.py::test_plot_episode_writes_three_pngs",
         "tests/test_render.py::test_plotted_paths_cover_the_flown_distance",
+        "tests/test_render.py::test_rgb_array_frame_follows_render_size",
         "tests/test_render.py::test_rgb_array_frame_shape_dtype_and_changes",
         "tests/test_replay.py::test_cli_replay_writes_mvp_overlay",
+        "tests/test_replay.py::test_click_shows_the_aircraft",
         "tests/test_replay.py::test_flow_replay_follows_flights",
+        "tests/test_replay.py::test_los_pair_is_drawn_red",
         "tests/test_replay.py::test_nf_overlay_is_a_unit_direction",
         "tests/test_replay.py::test_page_loads_without_console_errors",
         "tests/test_replay.py::test_positions_round_trip_within_quantisation",
+        "tests/test_replay.py::test_screenshot",
+        "tests/test_replay.py::test_slider_moves_aircraft_to_the_recorded_positions",
         "tests/test_reproduce.py::test_claims_that_hold_for_both_laws",
         "tests/test_scenario_checks.py::test_random_atc_at_ten_thousand_aircraft",
         "tests/test_schedule.py::test_schedule_spaces_and_features_are_bounded",
