@@ -12,15 +12,19 @@ Single-agent Gymnasium ids, registered on import (:mod:`nfair_env.registration`)
 
 from __future__ import annotations
 
+import dataclasses
+import warnings
 from dataclasses import fields
 from typing import Any
 
-from .config import EnvConfig, split_kwargs
+from .config import DEPRECATED_VIEW_FLAGS, EnvConfig, split_kwargs
 from .env import NfairParallelEnv
 from .scenarios import Scenario, list_scenarios, load_scenario, make_scenario
 from .sim import Simulator
 from .registration import register_envs
 from .vector import NfairVectorEnv
+from .validation import require_bool
+from .wrappers import FixedAgents, StrictActions
 
 __version__ = "0.1.0"
 
@@ -48,7 +52,23 @@ def parallel_env(
     cfg_kw = {k: kwargs.pop(k) for k in list(kwargs) if k in _CONFIG_FIELDS}
     if config is not None and cfg_kw:
         raise ValueError(f"give either config or its fields {sorted(cfg_kw)}, not both")
-    return NfairParallelEnv(scenario, config or EnvConfig(**cfg_kw), render_mode, scenario_options=kwargs)
+    # the deprecated view flags become the wrappers that replace them (EnvConfig.strict_actions)
+    flags = {k: require_bool(k, cfg_kw.pop(k)) for k in DEPRECATED_VIEW_FLAGS if k in cfg_kw}
+    for k, v in flags.items():
+        if v:
+            warnings.warn(f"parallel_env({k}=True) is deprecated and goes in the next release: wrap the env in "
+                          f"nfair_env.wrappers.{DEPRECATED_VIEW_FLAGS[k]} instead", DeprecationWarning, stacklevel=2)
+    cfg = config or EnvConfig(**cfg_kw)
+    strict = flags.get("strict_actions", cfg.strict_actions)
+    keep = flags.get("keep_finished_agents", cfg.keep_finished_agents)
+    if cfg.strict_actions or cfg.keep_finished_agents:
+        cfg = dataclasses.replace(cfg, strict_actions=False, keep_finished_agents=False)
+    env: Any = NfairParallelEnv(scenario, cfg, render_mode, scenario_options=kwargs)
+    if keep:
+        env = FixedAgents(env)
+    if strict:
+        env = StrictActions(env)
+    return env  # wrapped only under the deprecated flags (the wrappers pass attributes through)
 
 
 def vector_env(

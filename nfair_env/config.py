@@ -5,6 +5,7 @@ Every invalid value raises ``ValueError`` naming the field and the allowed range
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
@@ -23,6 +24,10 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
     "left_workspace": -100.0,
     "detour": 0.0,
 }
+
+
+#: EnvConfig's deprecated view flags and the :mod:`nfair_env.wrappers` class that replaces each.
+DEPRECATED_VIEW_FLAGS: dict[str, str] = {"strict_actions": "StrictActions", "keep_finished_agents": "FixedAgents"}
 
 
 #: Bounds of EnvConfig fields (beyond them the env is meaningless or its arrays explode).
@@ -52,16 +57,13 @@ class EnvConfig:
         record_history: keep every substep's positions and controls (needed by
             :func:`nfair_env.render.plot_episode`; on by default when a render mode is set).
         obs_clip: observations are clipped to [-obs_clip, obs_clip] (the Box bounds).
-        strict_actions: if True, ``step`` requires exactly one action per live agent and
-            rejects actions for finished agents (nfair 0.1 behaviour); if False (the
-            default) actions for finished agents are ignored, as TorchRL, RLlib and AgileRL
-            send them.
-        keep_finished_agents: if True, a finished aircraft stays in ``env.agents`` until the
-            whole episode ends (for libraries that need a fixed agent count, e.g. AgileRL):
-            it is frozen where it ended, its observation is the one of its last step, its
-            reward is 0, its termination/truncation flag stays True, and its info carries
-            ``active=False``. ``env.agents`` empties when every aircraft has ended. This is
-            outside PettingZoo's contract (a finished agent stays in ``agents``), hence opt-in.
+        strict_actions: deprecated (removed in the next release): wrap the env in
+            :class:`nfair_env.wrappers.StrictActions` instead. A view option, not read by the
+            simulator; True warns (``DeprecationWarning``) and :func:`nfair_env.parallel_env`
+            then applies the wrapper.
+        keep_finished_agents: deprecated (removed in the next release): wrap the env in
+            :class:`nfair_env.wrappers.FixedAgents` instead. True warns and
+            :func:`nfair_env.parallel_env` then applies the wrapper.
         surveillance: what each aircraft knows of its neighbours (:mod:`nfair_env.surveillance`):
             a preset name (``"perfect"``, the default: the truth; ``"adsb"``; ``"degraded"``),
             a :class:`~nfair_env.surveillance.SurveillanceConfig`, or a dict of its fields
@@ -100,8 +102,12 @@ class EnvConfig:
                                   for k, v in enumerate(rs)))
         set_("record_history", require_bool("record_history", self.record_history))
         set_("obs_clip", require_real("obs_clip", self.obs_clip, min_value=OBS_CLIP_MIN, max_value=OBS_CLIP_MAX))
-        set_("strict_actions", require_bool("strict_actions", self.strict_actions))
-        set_("keep_finished_agents", require_bool("keep_finished_agents", self.keep_finished_agents))
+        for name, wrapper in DEPRECATED_VIEW_FLAGS.items():
+            set_(name, require_bool(name, getattr(self, name)))
+            if getattr(self, name):
+                warnings.warn(f"EnvConfig({name}=True) is deprecated and goes in the next release: wrap the env in "
+                              f"nfair_env.wrappers.{wrapper} instead (nfair_env.parallel_env applies it meanwhile)",
+                              DeprecationWarning, stacklevel=3)
         set_("surveillance", make_surveillance(self.surveillance, "surveillance"))
 
     @property

@@ -13,7 +13,7 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from .config import EnvConfig
+from .config import DEPRECATED_VIEW_FLAGS, EnvConfig
 from .metrics import EpisodeMetrics
 from .scenarios import Scenario
 from .sim.batch import OUTCOME_NAMES, Simulator, StepOutput
@@ -33,6 +33,27 @@ def max_flights(template: Scenario) -> int:
     if flow is not None and flow.max_flights is not None:
         return int(flow.max_flights)
     return int(template.n_aircraft)
+
+
+def action_keys_message(actions: Mapping, required: list[str], known: Mapping | set | list, strict: bool) -> str:
+    """Message for an action dict whose keys do not match ``required``.
+
+    Args:
+        actions: the action dict given to ``step``.
+        required: the agents that must have an entry.
+        known: every possible agent name.
+        strict: also report entries for known agents that are not required (finished agents;
+            :class:`~nfair_env.wrappers.StrictActions`); else only unknown names and missing ones.
+    """
+    extra = sorted(set(actions) - set(required), key=str)
+    parts = [f"missing {sorted(set(required) - set(actions))}"] if set(required) - set(actions) else []
+    finished = [a for a in extra if a in known]
+    unknown = [a for a in extra if a not in known]
+    parts += [f"finished agents {finished}"] if finished and strict else []
+    parts += [f"unknown agents {unknown}"] if unknown else []
+    if not strict:
+        return "actions must have one entry per flying agent and no unknown names: " + "; ".join(parts)
+    return "actions must have exactly one entry per live agent in env.agents: " + "; ".join(parts)
 
 
 class _Spaces(Mapping[str, spaces.Box]):
@@ -91,7 +112,7 @@ class NfairParallelEnv(ParallelEnv):
     ``flight`` (its index) and ``slot`` (the simulator slot it flies in); a flight's slot
     may be reused by a later flight. :meth:`agent_index` maps a flight to its slot;
     :meth:`state` and :meth:`observe_slots` stay per slot (N = the scenario's ``slots``).
-    ``keep_finished_agents`` does not apply to flows.
+    :class:`~nfair_env.wrappers.FixedAgents` does not apply to flows.
 
     **Dynamics**: model (1) (``x' = u cos phi, y' = u sin phi, z' = w, phi' = omega``),
     integrated exactly over each substep ``scenario.dt`` with the controls held; one env step
@@ -105,14 +126,14 @@ class NfairParallelEnv(ParallelEnv):
     for agents that have already finished are **ignored** (their values are not looked
     at), as TorchRL, RLlib and AgileRL send actions for every possible agent. Unknown
     agent names, a missing flying agent, wrong shapes, NaN or inf raise ``ValueError``.
-    ``EnvConfig(strict_actions=True)`` also rejects entries for finished agents (the
+    :class:`~nfair_env.wrappers.StrictActions` also rejects entries for finished agents (the
     dict keys must be exactly ``env.agents``).
 
-    **Fixed agent count** (``EnvConfig(keep_finished_agents=True)``): finished aircraft
-    stay in ``env.agents`` until every aircraft has ended; each is frozen where it ended,
-    gets the observation of its last step, reward 0, its termination/truncation flag
-    stays True, and ``infos[agent]["active"]`` is False (True while it flies). This leaves
-    PettingZoo's contract (finished agents leave ``agents``), so it is off by default.
+    **Fixed agent count**: :class:`~nfair_env.wrappers.FixedAgents` keeps finished aircraft
+    in ``env.agents``, frozen, until every aircraft has ended (outside PettingZoo's contract,
+    so opt-in). :class:`~nfair_env.wrappers.ActionRepeat` holds one decision over K steps.
+    The deprecated ``EnvConfig(strict_actions=, keep_finished_agents=)`` flags are applied
+    as these wrappers by :func:`nfair_env.parallel_env`; this class does not read them.
 
     **Global state** (for centralised critics): :meth:`state` and :attr:`state_space`,
     ``(N * 13,)`` float32, layout and normalisation in :mod:`nfair_env.global_state`.
@@ -158,15 +179,17 @@ class NfairParallelEnv(ParallelEnv):
         self.scenario_options = dict(scenario_options or {})
         self.sim = Simulator(scenario, 1, config, self.scenario_options, autoreset_mode="disabled")
         self.config = self.sim.config
+        for flag, wrapper in DEPRECATED_VIEW_FLAGS.items():
+            if getattr(self.config, flag):
+                raise ValueError(f"EnvConfig({flag}=True) is a deprecated view option that this class does not read: "
+                                 f"wrap the env in nfair_env.wrappers.{wrapper} (nfair_env.parallel_env still "
+                                 "applies it for one release)")
         if render_mode is not None:
             self.sim.enable_history()
         n = self.sim.n_aircraft
         #: timed traffic (flows): agents are flights entering and leaving (class docstring)
         self.timed = self.sim.timed
         if self.timed:
-            if self.config.keep_finished_agents:
-                raise ValueError("keep_finished_agents does not apply to flows (timed scenarios): flights enter and "
-                                 "leave; use nfair_env.vector_env or NfairTorchRLEnv for a fixed slot axis")
             self.possible_agents = [f"flight_{f}" for f in range(max_flights(self.sim.template))]
         else:
             self.possible_agents = [f"aircraft_{i}" for i in range(n)]
@@ -184,9 +207,6 @@ class NfairParallelEnv(ParallelEnv):
         #: ``end_obs`` / ``flight`` from it)
         self.last_step: StepOutput | None = None
         self.agents: list[str] = []
-        self._ended_term = np.zeros(n, bool)
-        self._ended_trunc = np.zeros(n, bool)
-        self._frozen_obs = np.zeros((n, self.sim.obs_dim), np.float32)
         self._actions = np.zeros((1, n, 3))
         self._fig = None
 
@@ -283,12 +303,7 @@ class NfairParallelEnv(ParallelEnv):
         if self.timed:
             return self._reset_flights(obs)
         self.agents = list(self.possible_agents)
-        # keep_finished_agents: how each slot ended (sticky flags) and its last observation.
-        self._ended_term[:] = False
-        self._ended_trunc[:] = False
-        self._frozen_obs[:] = obs
-        infos = {a: {"active": True} if self.config.keep_finished_agents else {} for a in self.agents}
-        return {a: obs[i] for i, a in enumerate(self.agents)}, infos
+        return {a: obs[i] for i, a in enumerate(self.agents)}, {a: {} for a in self.agents}
 
     # ------------------------------------------------------------------ step
     def step(self, actions: dict[str, Any]):
@@ -297,16 +312,11 @@ class NfairParallelEnv(ParallelEnv):
             raise RuntimeError("the episode is over (env.episode_over): call reset()")
         if not isinstance(actions, dict):
             raise ValueError(f"actions must be a dict {{agent: action}}, got {type(actions).__name__}")
-        listed = self.agents
-        keep = self.config.keep_finished_agents
-        live = [self.possible_agents[i] for i in np.flatnonzero(self.sim.traffic.active[0])] if keep else listed
-        if self.config.strict_actions:
-            if len(actions) != len(listed) or any(a not in actions for a in listed):
-                raise ValueError(self._key_error(actions, listed))
-        elif len(actions) != len(live) or any(a not in actions for a in live):
+        live = self.agents
+        if len(actions) != len(live) or any(a not in actions for a in live):
             # entries for finished agents are ignored; unknown names and missing flying agents are errors
             if any(a not in self._index for a in actions) or any(a not in actions for a in live):
-                raise ValueError(self._key_error(actions, live, finished_ok=True))
+                raise ValueError(action_keys_message(actions, live, self._index, strict=False))
         arr = self._actions
         arr.fill(0.0)
         idx = self._slots_of(live)
@@ -332,8 +342,6 @@ class NfairParallelEnv(ParallelEnv):
         self._over = bool(out.episode_over[0])
         if self.timed:
             return self._flight_dicts(live, idx, out)
-        if keep:
-            return self._fixed_count_dicts(listed, out)
         obs, rew = out.obs[0], out.rewards[0].tolist()
         term, trunc = out.terminated[0], out.truncated[0]
         observations = {a: obs[i] for a, i in zip(live, idx)}
@@ -438,48 +446,6 @@ class NfairParallelEnv(ParallelEnv):
                 infos[i]["episode_metrics"] = em
         return infos
 
-    def _fixed_count_dicts(self, listed, out):
-        """Per-agent dicts over every listed agent (``keep_finished_agents``); see the class docstring."""
-        obs, rew, term, trunc = out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0]
-        info_slots = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
-        was = ~(self._ended_term | self._ended_trunc)  # slots flying before this step
-        self._ended_term |= term
-        self._ended_trunc |= trunc
-        self._frozen_obs[was] = obs[was]
-        fobs = self._frozen_obs
-        active = self.sim.traffic.active[0]
-        observations, rewards, terminations, truncations, infos = {}, {}, {}, {}, {}
-        for a in listed:  # the per-agent dicts themselves (PettingZoo's API)
-            i = self._index[a]
-            observations[a] = fobs[i].copy()
-            rewards[a] = float(rew[i]) if was[i] else 0.0
-            terminations[a] = bool(self._ended_term[i])
-            truncations[a] = bool(self._ended_trunc[i])
-            infos[a] = {**info_slots.get(i, {}), "active": bool(active[i])}
-        self.agents = list(listed) if active.any() else []
-        if self.render_mode == "human":
-            self.render()
-        return observations, rewards, terminations, truncations, infos
-
-    def _key_error(self, actions: dict, live: list[str], finished_ok: bool = False) -> str:
-        """Message for an action dict whose keys do not match ``live``.
-
-        Args:
-            actions: the action dict given to ``step``.
-            live: the agents that must have an entry.
-            finished_ok: entries for finished agents are allowed (only unknown names and
-                missing live agents are reported).
-        """
-        extra = sorted(set(actions) - set(live), key=str)
-        parts = [f"missing {sorted(set(live) - set(actions))}"] if set(live) - set(actions) else []
-        finished = [a for a in extra if a in self._index]
-        unknown = [a for a in extra if a not in self._index]
-        parts += [f"finished agents {finished}"] if finished and not finished_ok else []
-        parts += [f"unknown agents {unknown}"] if unknown else []
-        if finished_ok:
-            return "actions must have one entry per flying agent and no unknown names: " + "; ".join(parts)
-        return "actions must have exactly one entry per live agent in env.agents: " + "; ".join(parts)
-
     def step_slots(self, actions: np.ndarray):
         """Vectorised step over all slots (for adapters and benchmarks).
 
@@ -501,20 +467,15 @@ class NfairParallelEnv(ParallelEnv):
         out = self.sim.step_validated(a[None])
         self._over = bool(out.episode_over[0])
         infos = self._slot_infos(out) if np.count_nonzero(out.outcome) else {}
-        self._update_agents(out.terminated[0], out.truncated[0])
+        self._update_agents()
         self.last_step = out
         return out.obs[0], out.rewards[0], out.terminated[0], out.truncated[0], infos
 
-    def _update_agents(self, term: np.ndarray | None = None, trunc: np.ndarray | None = None) -> None:
-        """``self.agents`` from the flying slots (all slots while any flies, with keep_finished_agents)."""
+    def _update_agents(self) -> None:
+        """``self.agents`` from the flying slots."""
         active = self.sim.traffic.active[0]
         if self.timed:
             self.agents = self._flying_flights()
-        elif self.config.keep_finished_agents:
-            if term is not None:
-                self._ended_term |= term
-                self._ended_trunc |= trunc
-            self.agents = list(self.possible_agents) if np.count_nonzero(active) else []
         else:
             self.agents = [self.possible_agents[i] for i in np.flatnonzero(active)]
 
@@ -537,8 +498,6 @@ class NfairParallelEnv(ParallelEnv):
         placed = self.sim.respawn(mask, max_tries)[0]
         if placed.any():
             self._over = False
-        self._ended_term[placed] = False
-        self._ended_trunc[placed] = False
         self._update_agents()
         return placed[slots]
 
