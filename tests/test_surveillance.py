@@ -399,7 +399,7 @@ def test_observation_neighbour_features_read_the_picture():
     np.testing.assert_allclose(out.obs, obs, rtol=1e-5, atol=1e-5)
     tr, sb = sim.traffic, sim.scenarios
     sr = float(sb.sensing_radius[0])
-    vs = float(sim._v_scale[0])
+    vs = float(sim.observation_model.v_scale[0])
     b, i = 0, 0
     # nearest neighbour by the picture, relative to i's true position
     rel = tr.seen_pos[b] - tr.pos[b, i]
@@ -427,8 +427,8 @@ def test_sparse_observations_read_the_picture():
     rng = np.random.default_rng(1)
     seen = tr.pos + rng.normal(0, 3000.0, tr.pos.shape)
     seen_vel = tr.vel + rng.normal(0, 20.0, tr.pos.shape)
-    args = (tr.pos, tr.heading, tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, sim._static_own,
-            sb.limits.u_desired, sb.sep_h, sb.sep_v, sim._v_scale, sim._goal_scale, sb.sensing_radius, 4, 1e6)
+    args = (tr.pos, tr.heading, tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active, sim.observation_model.static_own,
+            sb.limits.u_desired, sb.sep_h, sb.sep_v, sim.observation_model.v_scale, sim.observation_model.goal_scale, sb.sensing_radius, 4, 1e6)
     sparse = build_observations(*args, seen_pos=seen, seen_vel=seen_vel)
     # the dense path on the same inputs (the reference): force it through the private helper
     import nfair_env.observations as ob

@@ -133,7 +133,7 @@ class OwnshipCore:
               ) -> np.ndarray:
         """New episodes in ``copies`` (default all; seeds as :meth:`Simulator.reset`) -> (B, obs_dim) float32."""
         obs = self.sim.reset(seed=seed, copies=copies)
-        self.done[np.arange(self.num_envs) if copies is None else self.sim._copy_indices(copies)] = False
+        self.done[np.arange(self.num_envs) if copies is None else self.sim.copy_indices(copies)] = False
         return obs[:, self.ownship].copy()
 
     def step(self, actions: Any) -> OwnshipStep:

@@ -39,13 +39,13 @@ from ..config import EnvConfig
 from ..dynamics import (action_map_tables, advance_on_arc, apply_action_map, arc_chord, limit_mask, limit_tables,
                         wrap_angle)
 from ..metrics import SEPARATION_CAP, EpisodeMetrics, MetricsAccumulator
-from ..observations import build_observations, observation_size
-from ..rewards import TERM_INDEX, RewardAccumulator
 from ..scenarios import Scenario, make_scenario
 from .kernels import DENSE_MAX_N, horizontal_distance, in_collision, in_los, normalised_separation, pair_zone
 from ..surveillance import BroadcastPicture
 from ..validation import require_action_values
 from .flights import FlightLog
+from .observation_model import ObservationModel
+from .reward_model import RewardModel
 from .rng import make_rng
 from .scratch import Scratch
 from .state import ScenarioBatch, Traffic
@@ -64,8 +64,6 @@ class _LimitRows:
 OUTCOME_NAMES = {1: "arrived", 2: "collision", 3: "left_workspace", 4: "truncated"}
 ARRIVED, COLLISION, LEFT_WORKSPACE, TRUNCATED = 1, 2, 3, 4
 
-_PROGRESS, _DETOUR, _TIME, _EFFORT = (TERM_INDEX[t] for t in ("progress", "detour", "time", "control_effort"))
-_LOS, _ARRIVAL, _COLLISION, _LEFT = (TERM_INDEX[t] for t in ("los", "arrival", "collision", "left_workspace"))
 _HISTORY_KEYS = ("t", "pos", "heading", "u", "w", "omega", "active")
 
 
@@ -157,7 +155,9 @@ class Simulator:
         traffic: the live :class:`Traffic` (B, N, ...): read it, do not write it.
         scenarios: the :class:`ScenarioBatch` of the current episodes.
         metrics: the :class:`~nfair_env.metrics.MetricsAccumulator` of the current episodes.
-        rewards: the :class:`~nfair_env.rewards.RewardAccumulator` of the last step.
+        rewards: the :class:`~nfair_env.sim.reward_model.RewardModel` (a
+            :class:`~nfair_env.rewards.RewardAccumulator`): the reward terms of the last step.
+        observation_model: the :class:`~nfair_env.sim.observation_model.ObservationModel`.
         np_random: list of the B generators.
         obs_dim: observation length.
         last_episode_metrics: list of the B last finished :class:`EpisodeMetrics` (None before one).
@@ -189,7 +189,6 @@ class Simulator:
         self.timed = template.is_timed
         self.flight_log: FlightLog | None = FlightLog(b, n) if self.timed else None
         self.dense = n <= DENSE_MAX_N
-        self.obs_dim = observation_size(self.config.n_neighbours)
         self.np_random: list[np.random.Generator] = [make_rng(0) for _ in range(b)]
         self._seeded = np.zeros(b, bool)
         self.scenarios = ScenarioBatch(b, n, template.dt, template.units)
@@ -201,7 +200,7 @@ class Simulator:
             age=np.zeros((b, n), np.int64),
         )
         self.metrics = MetricsAccumulator(b, n)
-        self.rewards = RewardAccumulator(b, n, self.config.weights)
+        self.rewards = RewardModel(b, n, self.config.weights)
         self.last_episode_metrics: list[EpisodeMetrics | None] = [None] * b
         self.max_steps_override: int | None = self.config.max_steps
         self._dist = np.zeros((b, n))
@@ -210,18 +209,14 @@ class Simulator:
         self._record = bool(self.config.record_history)
         self._history_keys = _HISTORY_KEYS + (("flight",) if self.timed else ())
         self._hist: list[dict[str, list]] = [{k: [] for k in self._history_keys} for _ in range(b)]
-        # per-copy constants derived from the scenarios (filled by _install)
-        self._inv_step = np.ones((b, n))
+        # per-copy constants derived from the scenarios (filled by _install; the observation and
+        # reward models hold their own)
         self._level_tol = np.zeros((b, n))
-        self._static_own = np.zeros((b, n, 5))
-        self._v_scale = np.ones(b)
-        self._goal_scale = np.ones(b)
         self._act_base = np.zeros((b, n, 3))
         self._act_hi = np.zeros((b, n, 3))
         self._act_lo = np.zeros((b, n, 3))
         self._lim_lo = np.zeros((b, n, 3))
         self._lim_hi = np.zeros((b, n, 3))
-        self._effort_w = np.zeros((b, n, 3))
         self._contact_in_zone = False
         self._contact_in_zone_b = np.zeros(b, bool)
         if self.dense:
@@ -237,6 +232,11 @@ class Simulator:
         self._pz = self.traffic.pos[..., 2]
         self._gxy = self.traffic.goal[..., :2].view(np.complex128)[..., 0]
         self._gz = self.traffic.goal[..., 2]
+        self.observation_model = ObservationModel(
+            b, n, self.config.n_neighbours, float(self.config.obs_clip), self.dense,
+            self._pair_sh if self.dense else None, self._pair_sv if self.dense else None, self._pxy, self._gxy,
+            self._scratch)
+        self.obs_dim = self.observation_model.obs_dim
         # per-copy constants broadcast to (B, N): same-shape operands take numpy's fast path
         self._arr_r = np.zeros((b, n))
         self._head_tol = np.zeros((b, n))
@@ -301,7 +301,7 @@ class Simulator:
         Returns:
             (B, N, obs_dim) float32 observations.
         """
-        idx = self._copy_indices(copies)
+        idx = self.copy_indices(copies)
         if not self._is_reset and idx.size != self.num_envs:
             raise RuntimeError("the first reset() must reset every copy")
         for b, s in zip(idx.tolist(), _seed_list(seed, idx.size)):
@@ -330,9 +330,10 @@ class Simulator:
             copies: indices or a (B,) bool mask.
         """
         self.require_reset()
-        self._pending_reset[self._copy_indices(copies)] = True
+        self._pending_reset[self.copy_indices(copies)] = True
 
-    def _copy_indices(self, copies) -> np.ndarray:
+    def copy_indices(self, copies: Sequence[int] | np.ndarray | None) -> np.ndarray:
+        """(K,) int64 copy indices from None (all), indices or a (B,) bool mask (ValueError when out of range)."""
         if copies is None:
             return np.arange(self.num_envs)
         c = np.asarray(copies)
@@ -355,8 +356,7 @@ class Simulator:
         self.scenarios.set_copy(b, sc, cfg.sensing_radius, max_steps)
         ud = sc.limits.u_desired
         self._level_tol[b] = 1e-9 * float(np.max(ud))  # |w| below this is level flight
-        self._v_scale[b] = float(np.max(sc.sep_h) / np.max(sc.sep_v))
-        self._goal_scale[b] = float(sc.workspace.horizontal_radius)
+        self.observation_model.install_copy(b, sc)
         ws = sc.workspace
         self._arr_r[b] = sc.arrival_radius
         self._head_tol[b] = sc.arrival_heading_tol
@@ -376,20 +376,13 @@ class Simulator:
         """Per-slot constants of copy ``b``'s slots ``slots`` from the batch's slot rows."""
         sb = self.scenarios
         lim = sb.limits
-        ud = lim.u_desired[b, slots]
-        sensing = float(sb.sensing_radius[b])
-        self._inv_step[b, slots] = 1.0 / (ud * sb.dt)
         # action map a -> [u, alpha, omega] = base + a * (hi if a >= 0 else lo)  (dynamics.action_map_tables)
         rows = _LimitRows(lim, b, slots)
         self._act_base[b, slots], self._act_hi[b, slots], self._act_lo[b, slots] = action_map_tables(rows)
         # the limit test on the applied [u, alpha, omega] (dynamics.limit_tables)
         self._lim_lo[b, slots], self._lim_hi[b, slots] = limit_tables(rows)
-        # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
-        self._effort_w[b, slots] = 1.0 / (3.0 * np.stack(
-            [rows.u_max - rows.u_min, np.maximum(rows.climb_limit, -rows.descent_limit), rows.omega_max], axis=-1))
-        self._static_own[b, slots] = np.stack(
-            [rows.u_min / ud, rows.u_max / ud, np.tan(rows.climb_limit), np.tan(rows.descent_limit),
-             rows.omega_max * sensing / ud], axis=-1)
+        self.rewards.install_slots(b, slots, rows, sb.dt)
+        self.observation_model.install_slots(b, slots, rows, float(sb.sensing_radius[b]))
         if self.dense:
             sh, sv, r = sb.sep_h[b], sb.sep_v[b], lim.radius[b]
             self._pair_sh[b] = pair_zone(sh[:, None], sh[None, :])
@@ -432,19 +425,9 @@ class Simulator:
     # ------------------------------------------------------------------ observe
     def observe(self) -> np.ndarray:
         """(B, N, obs_dim) float32 observations of the current state (layout: :mod:`nfair_env.observations`)."""
-        tr, sb = self.traffic, self.scenarios
         rel = self._rel
         self._rel = None
-        return build_observations(
-            tr.pos, tr.heading, None if self.dense else tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active,
-            self._static_own,
-            sb.limits.u_desired, sb.sep_h, sb.sep_v, self._v_scale, self._goal_scale, sb.sensing_radius,
-            self.config.n_neighbours, float(self.config.obs_clip), geometry=rel,
-            pair_sh=self._pair_sh if self.dense else None, pair_sv=self._pair_sv if self.dense else None,
-            scratch=self._scratch, pos_xy=self._pxy, goal_xy=self._gxy,
-            seen_pos=None if self.picture is None else self.picture.seen_pos,
-            seen_vel=None if self.picture is None else self.picture.seen_vel,
-        )
+        return self.observation_model.observe(self.traffic, self.scenarios, rel, self.picture)
 
     # ------------------------------------------------------------------ step
     def step(self, actions: np.ndarray) -> StepOutput:
@@ -514,45 +497,20 @@ class Simulator:
 
         Written for few, large numpy calls: the controls are held over the substeps, so
         everything that depends on them alone (chord length, climb, effort, limit checks,
-        the motion integrals' rates) is computed once per step, and the per-substep sums
-        (distance closed, substeps flown) become reward terms and metrics once at the end.
+        the motion integrals' rates) is computed once per step (:meth:`_hold_controls`), and
+        the per-substep sums (distance closed, substeps flown) become reward terms
+        (:class:`~nfair_env.sim.reward_model.RewardModel`) and metrics once at the end.
         Horizontal positions are handled as complex numbers ``x + iy`` (views of tr.pos).
         """
-        tr, sb, mt = self.traffic, self.scenarios, self.metrics
+        tr, sb, mt, rw = self.traffic, self.scenarios, self.metrics, self.rewards
         fly = tr.active.copy() if stepping is None else tr.active & stepping[:, None]
         was_active = fly.copy()
         all_active = _cnz(fly) == fly.size
         b_, n = fly.shape
         dt = sb.dt
-        # ---- action map (nfair_env.dynamics, on the packed (B, N, 3) array with the cached tables)
-        phys = apply_action_map(actions, self._act_base, self._act_hi, self._act_lo)  # [u, alpha, omega]
-        if not all_active:
-            phys *= fly[..., None]
-        u, alpha, om = phys[..., 0], phys[..., 1], phys[..., 2]
-        w = np.tan(alpha)
-        w *= np.abs(u)
-        if stepping is not None:  # copies reset at the start of this step keep their initial controls
-            held = ~stepping[:, None]
-            u, w, om = np.where(held, tr.u, u), np.where(held, tr.w, w), np.where(held, tr.omega, om)
-        tr.u, tr.w, tr.omega = u, w, om
-        # ---- what the held controls fix for the whole step
-        dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
-        effort = np.einsum("bnk,bnk->bn", dev, self._effort_w)
-        viol = limit_mask(phys, self._lim_lo, self._lim_hi)
-        viol = np.logical_or.reduce(viol, axis=2) if _cnz(viol) else None  # None: no limit broken
-        aw = np.abs(w)
-        dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrands
-        rates = np.empty((b_, n, 6))  # per substep flown: path, time, level time, effort (3)
-        speed3 = np.hypot(u, w, out=rates[..., 0])
-        speed3 *= dt
-        rates[..., 1] = dt
-        np.multiply(aw <= self._level_tol, dt, out=rates[..., 2])
-        np.multiply(dev, dt, out=rates[..., 3:6])
-        chord, half = arc_chord(u, om, dt, self._ones)
-        dz = w * dt
+        u, w, effort, viol, rates, chord, half, dz = self._hold_controls(actions, fly, all_active, stepping)
         # ---- substeps
-        terms = self.rewards.terms
-        terms.fill(0.0)
+        rw.clear()
         outcome = np.zeros((b_, n), dtype=np.int8)
         closed_sum = np.zeros((b_, n))
         n_fly = None if all_active else np.zeros((b_, n))
@@ -586,49 +544,14 @@ class Simulator:
             else:
                 los_any, collided, n_coll = self._proximity_sparse(fly, dt)
             if los_any is not None:
-                terms[..., _LOS] += los_any
-            # ---- terminations
-            near = d_now <= self._arr_r
-            if _cnz(near):
-                herr = np.abs((tr.heading - tr.goal_heading + np.pi) % (2.0 * np.pi) - np.pi)
-                arrived = near & (herr <= self._head_tol) & fly
-            else:
-                arrived = None
-            out = self._outside()
-            left = (out & fly) if _cnz(out) else None
-            if collided is not None:
-                mt.collisions += n_coll
-                if arrived is not None:
-                    arrived &= ~collided
-                if left is not None:
-                    left &= ~collided
-            if left is not None and arrived is not None:
-                left &= ~arrived
-            if arrived is not None or left is not None or collided is not None:
-                ended = np.zeros((b_, n), bool)
-                if collided is not None:
-                    ended |= collided
-                    outcome[collided] = COLLISION
-                    terms[..., _COLLISION] += collided
-                    mt.collided |= collided
-                if arrived is not None:
-                    ended |= arrived
-                    outcome[arrived] = ARRIVED
-                    terms[..., _ARRIVAL] += arrived
-                    mt.arrived |= arrived
-                    mt.arrival_time[arrived] = np.broadcast_to(tr.time[:, None], arrived.shape)[arrived]
-                    mt.arrival_pos[arrived] = tr.pos[arrived]
-                if left is not None:
-                    ended |= left
-                    outcome[left] = LEFT_WORKSPACE
-                    terms[..., _LEFT] += left
-                    mt.left |= left
-                if _cnz(ended):
-                    if all_active:  # from now on, count the substeps flown per slot
-                        n_fly = np.full((b_, n), float(k_done))
-                        all_active = False
-                    fly = fly & ~ended
-                    tr.active = tr.active & ~ended
+                rw.add_los(los_any)
+            ended = self._end_substep(d_now, fly, collided, n_coll, outcome)
+            if ended is not None:
+                if all_active:  # from now on, count the substeps flown per slot
+                    n_fly = np.full((b_, n), float(k_done))
+                    all_active = False
+                fly = fly & ~ended
+                tr.active = tr.active & ~ended
             if self.picture is not None:
                 self.picture.substep(tr.pos, tr.heading, u, w, tr.time, fly)
             if self._record:
@@ -639,37 +562,118 @@ class Simulator:
         # ---- the step's sums -> reward terms and metrics
         if n_fly is None:
             n_fly = float(k_done) if stepping is None else float(k_done) * was_active
-        inv_step = self._inv_step
-        np.multiply(closed_sum, inv_step, out=terms[..., _PROGRESS])
-        detour = speed3 * n_fly
-        detour -= closed_sum
-        np.multiply(detour, inv_step, out=terms[..., _DETOUR])
-        terms[..., _TIME] = n_fly
-        np.multiply(effort, n_fly, out=terms[..., _EFFORT])
+        rw.finish_step(closed_sum, rates[..., 0], n_fly, effort)
         mt.motion += rates * (n_fly[..., None] if isinstance(n_fly, np.ndarray) else n_fly)
         if viol is not None:
             mt.limit_violations += np.add.reduce(viol & was_active, axis=1) * n_alive
         mt.steps += n_alive
         mt.time[:] = tr.time
+        truncated = self._count_step(fly, outcome, stepping)
+        return was_active, was_active & ~fly, truncated, outcome
+
+    def _hold_controls(self, actions: np.ndarray, fly: np.ndarray, all_active: bool, stepping: np.ndarray | None):
+        """Map the actions onto the controls held over the step, and what they fix for the whole step.
+
+        Sets ``traffic.u, w, omega``. Returns u, w (B, N); effort (B, N) per substep; viol (B, N)
+        bool slots breaking a limit, or None; rates (B, N, 6) per substep flown: 3D path, time,
+        level time, effort integrands |u - u_d|, |w|, |omega| (times dt); chord, half (B, N),
+        the arc's chord and half turn per substep (:func:`~nfair_env.dynamics.arc_chord`); dz (B, N).
+        """
+        tr, dt = self.traffic, self.scenarios.dt
+        # ---- action map (nfair_env.dynamics, on the packed (B, N, 3) array with the cached tables)
+        phys = apply_action_map(actions, self._act_base, self._act_hi, self._act_lo)  # [u, alpha, omega]
+        if not all_active:
+            phys *= fly[..., None]
+        u, alpha, om = phys[..., 0], phys[..., 1], phys[..., 2]
+        w = np.tan(alpha)
+        w *= np.abs(u)
+        if stepping is not None:  # copies reset at the start of this step keep their initial controls
+            held = ~stepping[:, None]
+            u, w, om = np.where(held, tr.u, u), np.where(held, tr.w, w), np.where(held, tr.omega, om)
+        tr.u, tr.w, tr.omega = u, w, om
+        # ---- what the held controls fix for the whole step
+        dev = np.abs(phys - self._act_base)  # |u - u_d|, |alpha|, |omega|
+        effort = self.rewards.effort(dev)
+        viol = limit_mask(phys, self._lim_lo, self._lim_hi)
+        viol = np.logical_or.reduce(viol, axis=2) if _cnz(viol) else None  # None: no limit broken
+        aw = np.abs(w)
+        dev[..., 1] = aw  # now |u - u_d|, |w|, |omega|: the effort integrands
+        rates = np.empty(fly.shape + (6,))  # per substep flown: path, time, level time, effort (3)
+        speed3 = np.hypot(u, w, out=rates[..., 0])
+        speed3 *= dt
+        rates[..., 1] = dt
+        np.multiply(aw <= self._level_tol, dt, out=rates[..., 2])
+        np.multiply(dev, dt, out=rates[..., 3:6])
+        chord, half = arc_chord(u, om, dt, self._ones)
+        return u, w, effort, viol, rates, chord, half, w * dt
+
+    def _end_substep(self, d_now: np.ndarray, fly: np.ndarray, collided: np.ndarray | None,
+                     n_coll: np.ndarray | None, outcome: np.ndarray) -> np.ndarray | None:
+        """The ends of one substep: arrivals, collisions, leaving the workspace.
+
+        Writes their ``outcome`` codes, reward terms and metrics. Returns the (B, N) bool mask of
+        the slots that ended, or None when none did.
+        """
+        tr, mt = self.traffic, self.metrics
+        near = d_now <= self._arr_r
+        if _cnz(near):
+            herr = np.abs((tr.heading - tr.goal_heading + np.pi) % (2.0 * np.pi) - np.pi)
+            arrived = near & (herr <= self._head_tol) & fly
+        else:
+            arrived = None
+        out = self._outside()
+        left = (out & fly) if _cnz(out) else None
+        if collided is not None:
+            mt.collisions += n_coll
+            if arrived is not None:
+                arrived &= ~collided
+            if left is not None:
+                left &= ~collided
+        if left is not None and arrived is not None:
+            left &= ~arrived
+        if arrived is None and left is None and collided is None:
+            return None
+        self.rewards.add_ends(collided, arrived, left)
+        ended = np.zeros(fly.shape, bool)
+        if collided is not None:
+            ended |= collided
+            outcome[collided] = COLLISION
+            mt.collided |= collided
+        if arrived is not None:
+            ended |= arrived
+            outcome[arrived] = ARRIVED
+            mt.arrived |= arrived
+            mt.arrival_time[arrived] = np.broadcast_to(tr.time[:, None], arrived.shape)[arrived]
+            mt.arrival_pos[arrived] = tr.pos[arrived]
+        if left is not None:
+            ended |= left
+            outcome[left] = LEFT_WORKSPACE
+            mt.left |= left
+        return ended if _cnz(ended) else None
+
+    def _count_step(self, fly: np.ndarray, outcome: np.ndarray, stepping: np.ndarray | None) -> np.ndarray:
+        """Count the step (clock of steps, aircraft ages) and truncate the copies at their horizon.
+
+        Returns the (B, N) bool mask of the slots truncated now (their ``outcome`` is set).
+        """
+        tr, sb = self.traffic, self.scenarios
         if stepping is None:
             tr.steps += 1
             tr.age += 1
         else:
             tr.steps += stepping
             tr.age += stepping[:, None]
-        terminated = was_active & ~fly
         over = tr.steps >= sb.max_steps
         if _cnz(over):
             over &= np.logical_or.reduce(fly, axis=1)
             if stepping is not None:
                 over &= stepping
-        if _cnz(over):
-            truncated = fly & over[:, None]
-            outcome[truncated] = TRUNCATED
-            tr.active = tr.active & ~truncated
-        else:
-            truncated = np.zeros((b_, n), bool)
-        return was_active, terminated, truncated, outcome
+        if not _cnz(over):
+            return np.zeros(fly.shape, bool)
+        truncated = fly & over[:, None]
+        outcome[truncated] = TRUNCATED
+        tr.active = tr.active & ~truncated
+        return truncated
 
     def _proximity_dense(self, fly: np.ndarray, all_active: bool, dt: float):
         """One substep of pairwise work on (B, N, N) matrices: LoS, collisions, separation metrics.
