@@ -116,7 +116,7 @@ def _nearest_seen(own: np.ndarray, seen: np.ndarray, active: np.ndarray, k: int,
 def build_observations(
     pos: np.ndarray,
     heading: np.ndarray,
-    vel: np.ndarray,
+    vel: np.ndarray | None,
     u: np.ndarray,
     w_vert: np.ndarray,
     goal: np.ndarray,
@@ -147,7 +147,8 @@ def build_observations(
 
     Args:
         pos: (B, N, 3) C-contiguous float64. heading: (B, N) rad. vel: (B, N, 3) current
-            velocities. u, w_vert: (B, N) horizontal and vertical speed. goal: (B, N, 3) C-contiguous
+            velocities, or None (the dense path does not read them; the sparse path then
+            derives them from heading, u and w). u, w_vert: (B, N) horizontal and vertical speed. goal: (B, N, 3) C-contiguous
             float64. goal_heading: (B, N).
             active: (B, N) bool (inactive slots still get their own features, but are never
             anyone's neighbour).
@@ -210,7 +211,7 @@ def build_observations(
             _dense_neighbours(out, pxy, pos[..., 2], own_v, w_, rot, active, inv_ud, sep_h, sep_v,
                               v_scale, sensing_radius, k, geometry, pair_sh, pair_sv, w, nbr)
         else:
-            if seen_pos is not None and vel is None:
+            if vel is None:
                 vel = np.stack([u * c, u * s, w_vert], axis=-1)
             for bb in range(b):  # per copy: one spatial index each
                 _sparse_neighbours(out[bb], pos[bb], vel[bb], c[bb], s[bb], active[bb], u_desired[bb], sep_h[bb],

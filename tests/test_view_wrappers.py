@@ -19,23 +19,60 @@ from tests.view_cases import run_episode, staggered
 
 #: name: (how to build the wrapped env, the deprecated flags, seed, steps, send_finished, noise, digest)
 CASES = {
-    "keep_staggered": (lambda: FixedAgents(nfair_env.parallel_env(scenario=staggered(), max_cycles=200)),
-                       {"keep_finished_agents": True}, 0, 250, True, 0.0, "adc7acbc662bc6e9"),
-    "keep_paper5": (lambda: FixedAgents(nfair_env.parallel_env(scenario="paper5", max_cycles=60)),
-                    {"keep_finished_agents": True}, 3, 80, True, 0.5, "7692d7690c66cb7d"),
-    "keep_circle_noisy": (lambda: FixedAgents(nfair_env.parallel_env(scenario="circle", n_aircraft=6, max_cycles=120)),
-                          {"keep_finished_agents": True}, 1, 150, False, 1.0, "2c1996af143d2f9c"),
-    "strict_staggered": (lambda: StrictActions(nfair_env.parallel_env(scenario=staggered(), max_cycles=200)),
-                         {"strict_actions": True}, 0, 250, False, 0.0, "1d6fddbbf51d3569"),
+    "keep_staggered": (
+        lambda: FixedAgents(nfair_env.parallel_env(scenario=staggered(), max_cycles=200)),
+        {"keep_finished_agents": True},
+        0,
+        250,
+        True,
+        0.0,
+        "adc7acbc662bc6e9",
+    ),
+    "keep_paper5": (
+        lambda: FixedAgents(nfair_env.parallel_env(scenario="paper5", max_cycles=60)),
+        {"keep_finished_agents": True},
+        3,
+        80,
+        True,
+        0.5,
+        "7692d7690c66cb7d",
+    ),
+    "keep_circle_noisy": (
+        lambda: FixedAgents(nfair_env.parallel_env(scenario="circle", n_aircraft=6, max_cycles=120)),
+        {"keep_finished_agents": True},
+        1,
+        150,
+        False,
+        1.0,
+        "2c1996af143d2f9c",
+    ),
+    "strict_staggered": (
+        lambda: StrictActions(nfair_env.parallel_env(scenario=staggered(), max_cycles=200)),
+        {"strict_actions": True},
+        0,
+        250,
+        False,
+        0.0,
+        "1d6fddbbf51d3569",
+    ),
     "strict_keep_staggered": (
         lambda: StrictActions(FixedAgents(nfair_env.parallel_env(scenario=staggered(), max_cycles=200))),
-        {"strict_actions": True, "keep_finished_agents": True}, 2, 250, False, 0.1, "3835899a72d7ff0d"),
+        {"strict_actions": True, "keep_finished_agents": True},
+        2,
+        250,
+        False,
+        0.1,
+        "3835899a72d7ff0d",
+    ),
 }
 #: per case scenario of the deprecated spelling (the wrapped builders above hold the same)
-_SCENARIO = {"keep_staggered": dict(scenario=None, max_cycles=200), "keep_paper5": dict(scenario="paper5", max_cycles=60),
-             "keep_circle_noisy": dict(scenario="circle", n_aircraft=6, max_cycles=120),
-             "strict_staggered": dict(scenario=None, max_cycles=200),
-             "strict_keep_staggered": dict(scenario=None, max_cycles=200)}
+_SCENARIO = {
+    "keep_staggered": dict(scenario=None, max_cycles=200),
+    "keep_paper5": dict(scenario="paper5", max_cycles=60),
+    "keep_circle_noisy": dict(scenario="circle", n_aircraft=6, max_cycles=120),
+    "strict_staggered": dict(scenario=None, max_cycles=200),
+    "strict_keep_staggered": dict(scenario=None, max_cycles=200),
+}
 
 
 @pytest.mark.parametrize("name", sorted(CASES))
@@ -52,7 +89,8 @@ def test_deprecated_flags_still_work_and_warn(name):
     with pytest.warns(DeprecationWarning, match="nfair_env.wrappers.") as rec:
         env = nfair_env.parallel_env(**kw, **flags)
     assert {str(w.message).split("wrappers.")[1].split()[0] for w in rec} == {
-        {"strict_actions": "StrictActions", "keep_finished_agents": "FixedAgents"}[f] for f in flags}
+        {"strict_actions": "StrictActions", "keep_finished_agents": "FixedAgents"}[f] for f in flags
+    }
     assert run_episode(env, seed, steps, send_finished, noise) == digest
     with pytest.warns(DeprecationWarning, match="EnvConfig"):
         cfg = EnvConfig(max_steps=kw.pop("max_cycles"), **flags)
@@ -86,22 +124,28 @@ STRICT = "actions must have exactly one entry per live agent in env.agents: "
 LENIENT = "actions must have one entry per flying agent and no unknown names: "
 
 
-@pytest.mark.parametrize("wrap, key, message", [
-    (StrictActions, "possible", STRICT + "finished agents ['aircraft_0']"),
-    (StrictActions, "missing", STRICT + "missing ['aircraft_3']"),
-    (StrictActions, "unknown", STRICT + "finished agents ['aircraft_0']; unknown agents ['aircraft_9']"),
-    (FixedAgents, "possible", None),
-    (FixedAgents, "missing", LENIENT + "missing ['aircraft_3']"),
-    (FixedAgents, "unknown", LENIENT + "unknown agents ['aircraft_9']"),
-    (lambda e: StrictActions(FixedAgents(e)), "possible", None),
-    (lambda e: StrictActions(FixedAgents(e)), "missing", STRICT + "missing ['aircraft_0', 'aircraft_3']"),
-    (lambda e: StrictActions(FixedAgents(e)), "unknown", STRICT + "unknown agents ['aircraft_9']"),
-])
+@pytest.mark.parametrize(
+    "wrap, key, message",
+    [
+        (StrictActions, "possible", STRICT + "finished agents ['aircraft_0']"),
+        (StrictActions, "missing", STRICT + "missing ['aircraft_3']"),
+        (StrictActions, "unknown", STRICT + "finished agents ['aircraft_0']; unknown agents ['aircraft_9']"),
+        (FixedAgents, "possible", None),
+        (FixedAgents, "missing", LENIENT + "missing ['aircraft_3']"),
+        (FixedAgents, "unknown", LENIENT + "unknown agents ['aircraft_9']"),
+        (lambda e: StrictActions(FixedAgents(e)), "possible", None),
+        (lambda e: StrictActions(FixedAgents(e)), "missing", STRICT + "missing ['aircraft_0', 'aircraft_3']"),
+        (lambda e: StrictActions(FixedAgents(e)), "unknown", STRICT + "unknown agents ['aircraft_9']"),
+    ],
+)
 def test_action_key_errors_as_before(wrap, key, message):
     env = wrap(nfair_env.parallel_env(scenario=staggered(), max_cycles=200))
     z = _after_first_arrival(env)
-    acts = {"possible": {a: z for a in env.possible_agents}, "missing": {"aircraft_1": z, "aircraft_2": z},
-            "unknown": {**{a: z for a in env.possible_agents}, "aircraft_9": z}}[key]
+    acts = {
+        "possible": {a: z for a in env.possible_agents},
+        "missing": {"aircraft_1": z, "aircraft_2": z},
+        "unknown": {**{a: z for a in env.possible_agents}, "aircraft_9": z},
+    }[key]
     if message is None:
         env.step(acts)
     else:
@@ -133,8 +177,9 @@ def test_action_repeat_validates(repeat):
 
 
 def test_action_repeat_one_is_the_env():
-    assert run_episode(ActionRepeat(nfair_env.parallel_env(scenario="paper5", max_cycles=40), 1), 3, 50, False, 0.5) \
-        == run_episode(nfair_env.parallel_env(scenario="paper5", max_cycles=40), 3, 50, False, 0.5)
+    assert run_episode(
+        ActionRepeat(nfair_env.parallel_env(scenario="paper5", max_cycles=40), 1), 3, 50, False, 0.5
+    ) == run_episode(nfair_env.parallel_env(scenario="paper5", max_cycles=40), 3, 50, False, 0.5)
 
 
 def test_action_repeat_equals_k_held_steps():
@@ -174,8 +219,9 @@ def test_action_repeat_equals_the_sb3_adapters_decision_every():
     k, n = 6, 4
     env = ActionRepeat(nfair_env.parallel_env(scenario=staggered(), max_cycles=100), k)
     venv = NfairVecEnv(staggered(), 1, {"max_cycles": 100}, respawn=False, seed=0, decision_every=k)
-    env.reset(seed=0)
+    obs0, _ = env.reset(seed=0)
     vobs = venv.reset()
+    np.testing.assert_array_equal(np.stack([obs0[x] for x in env.possible_agents]), vobs)
     rng = np.random.default_rng(1)
     for _ in range(17):  # ceil(100 / 6) = 17 decisions: the episode's last one ends it at inner step 4
         assert env.agents

@@ -17,15 +17,35 @@ from nfair_env.scenarios import AircraftLimits, Scenario, Workspace
 def staggered(goal_dists=(0.02, 0.05, 0.1, 0.9)) -> Scenario:
     """Aircraft k flies east along y = 0.2 k - 0.3 to a goal goal_dists[k] ahead (arrivals near steps 20, 80, 180)."""
     n = len(goal_dists)
-    lim = AircraftLimits.broadcast(n, u_min=-2e-3, u_max=2e-3, u_desired=5e-4, omega_max=0.05,
-                                   climb_limit=np.deg2rad(15), descent_limit=np.deg2rad(-20), radius=0.025)
+    lim = AircraftLimits.broadcast(
+        n,
+        u_min=-2e-3,
+        u_max=2e-3,
+        u_desired=5e-4,
+        omega_max=0.05,
+        climb_limit=np.deg2rad(15),
+        descent_limit=np.deg2rad(-20),
+        radius=0.025,
+    )
     y = 0.2 * np.arange(n) - 0.3
     start = np.stack([np.full(n, -0.45), y, np.zeros(n)], axis=1)
     goal = start + np.stack([np.asarray(goal_dists), np.zeros(n), np.zeros(n)], axis=1)
     return Scenario(
-        name="staggered", start_pos=start, start_heading=np.zeros(n), goal_pos=goal, goal_heading=np.zeros(n),
-        limits=lim, sep_h=0.05, sep_v=0.05, lookahead=100.0, workspace=Workspace("sphere", (0, 0, 0), 1.0),
-        dt=1.0, max_steps=2000, target_radius=0.01, arrival_radius=0.01, arrival_heading_tol=np.deg2rad(10),
+        name="staggered",
+        start_pos=start,
+        start_heading=np.zeros(n),
+        goal_pos=goal,
+        goal_heading=np.zeros(n),
+        limits=lim,
+        sep_h=0.05,
+        sep_v=0.05,
+        lookahead=100.0,
+        workspace=Workspace("sphere", (0, 0, 0), 1.0),
+        dt=1.0,
+        max_steps=2000,
+        target_radius=0.01,
+        arrival_radius=0.01,
+        arrival_heading_tol=np.deg2rad(10),
         sensing_radius=0.3,
     )
 

@@ -8,12 +8,16 @@ clip bound), installs them when a copy gets a scenario or a slot a new flight, a
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..observations import build_observations, observation_size
 from .scratch import Scratch
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..surveillance import BroadcastPicture
+    from .state import Traffic
 
 
 class ObservationModel:
@@ -36,9 +40,19 @@ class ObservationModel:
         goal_scale: (B,) L_goal, the workspace's horizontal radius.
     """
 
-    def __init__(self, num_envs: int, n_slots: int, n_neighbours: int, clip: float, dense: bool,
-                 pair_sh: np.ndarray | None, pair_sv: np.ndarray | None, pos_xy: np.ndarray, goal_xy: np.ndarray,
-                 scratch: Scratch) -> None:
+    def __init__(
+        self,
+        num_envs: int,
+        n_slots: int,
+        n_neighbours: int,
+        clip: float,
+        dense: bool,
+        pair_sh: np.ndarray | None,
+        pair_sv: np.ndarray | None,
+        pos_xy: np.ndarray,
+        goal_xy: np.ndarray,
+        scratch: Scratch,
+    ) -> None:
         self.k = int(n_neighbours)
         self.clip = float(clip)
         self.obs_dim = observation_size(self.k)
@@ -64,11 +78,23 @@ class ObservationModel:
         """
         ud = rows.u_desired
         self.static_own[b, slots] = np.stack(
-            [rows.u_min / ud, rows.u_max / ud, np.tan(rows.climb_limit), np.tan(rows.descent_limit),
-             rows.omega_max * sensing_radius / ud], axis=-1)
+            [
+                rows.u_min / ud,
+                rows.u_max / ud,
+                np.tan(rows.climb_limit),
+                np.tan(rows.descent_limit),
+                rows.omega_max * sensing_radius / ud,
+            ],
+            axis=-1,
+        )
 
-    def observe(self, traffic: Any, scenarios: Any, geometry: tuple | None = None,
-                picture: Any | None = None) -> np.ndarray:
+    def observe(
+        self,
+        traffic: Traffic,
+        scenarios: Any,
+        geometry: tuple | None = None,
+        picture: BroadcastPicture | None = None,
+    ) -> np.ndarray:
         """(B, N, obs_dim) float32 observations of the current state (layout: :mod:`nfair_env.observations`).
 
         Args:
@@ -81,10 +107,29 @@ class ObservationModel:
         """
         tr, sb = traffic, scenarios
         return build_observations(
-            tr.pos, tr.heading, None if self.dense else tr.vel, tr.u, tr.w, tr.goal, tr.goal_heading, tr.active,
-            self.static_own, sb.limits.u_desired, sb.sep_h, sb.sep_v, self.v_scale, self.goal_scale,
-            sb.sensing_radius, self.k, self.clip, geometry=geometry, pair_sh=self._pair_sh, pair_sv=self._pair_sv,
-            scratch=self._scratch, pos_xy=self._pos_xy, goal_xy=self._goal_xy,
+            tr.pos,
+            tr.heading,
+            None if self.dense else tr.vel,
+            tr.u,
+            tr.w,
+            tr.goal,
+            tr.goal_heading,
+            tr.active,
+            self.static_own,
+            sb.limits.u_desired,
+            sb.sep_h,
+            sb.sep_v,
+            self.v_scale,
+            self.goal_scale,
+            sb.sensing_radius,
+            self.k,
+            self.clip,
+            geometry=geometry,
+            pair_sh=self._pair_sh,
+            pair_sv=self._pair_sv,
+            scratch=self._scratch,
+            pos_xy=self._pos_xy,
+            goal_xy=self._goal_xy,
             seen_pos=None if picture is None else picture.seen_pos,
             seen_vel=None if picture is None else picture.seen_vel,
         )

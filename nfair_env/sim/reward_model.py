@@ -42,8 +42,12 @@ class RewardModel(RewardAccumulator):
         u_desired, climb_limit, descent_limit, omega_max, each (K,)) and the substep ``dt``."""
         self.inv_step[b, slots] = 1.0 / (rows.u_desired * dt)
         # effort = (|u - u_d| / (u_max - u_min) + |alpha| / alpha_lim + |omega| / omega_max) / 3
-        self.effort_w[b, slots] = 1.0 / (3.0 * np.stack(
-            [rows.u_max - rows.u_min, np.maximum(rows.climb_limit, -rows.descent_limit), rows.omega_max], axis=-1))
+        self.effort_w[b, slots] = 1.0 / (
+            3.0
+            * np.stack(
+                [rows.u_max - rows.u_min, np.maximum(rows.climb_limit, -rows.descent_limit), rows.omega_max], axis=-1
+            )
+        )
 
     def effort(self, dev: np.ndarray) -> np.ndarray:
         """(B, N) control effort per substep from ``dev`` (B, N, 3) = |u - u_d|, |alpha|, |omega|."""
@@ -63,8 +67,9 @@ class RewardModel(RewardAccumulator):
         if left is not None:
             terms[..., _LEFT] += left
 
-    def finish_step(self, closed: np.ndarray, path_rate: np.ndarray, n_fly: np.ndarray | float,
-                    effort: np.ndarray) -> None:
+    def finish_step(
+        self, closed: np.ndarray, path_rate: np.ndarray, n_fly: np.ndarray | float, effort: np.ndarray
+    ) -> None:
         """The step's progress, detour, time and effort terms.
 
         Args:

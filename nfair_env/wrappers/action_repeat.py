@@ -39,7 +39,9 @@ class ActionRepeat(BaseParallelWrapper):
 
     def __init__(self, env: ParallelEnv, repeat: int) -> None:
         super().__init__(env)
-        self.repeat = require_int("repeat", repeat, min_value=1, max_value=MAX_REPEAT)
+        k = require_int("repeat", repeat, min_value=1, max_value=MAX_REPEAT)
+        assert k is not None  # (allow_none is off)
+        self.repeat: int = k
 
     def step(self, actions: dict[str, Any]):
         obs, rew, term, trunc, infos = self.env.step(actions)

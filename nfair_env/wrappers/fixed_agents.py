@@ -35,14 +35,16 @@ class FixedAgents(BaseParallelWrapper):
     def __init__(self, env: ParallelEnv) -> None:
         super().__init__(env)
         if getattr(env.unwrapped, "timed", False):
-            raise ValueError("FixedAgents (keep_finished_agents) does not apply to flows (timed scenarios): flights "
-                             "enter and leave; use nfair_env.vector_env or NfairTorchRLEnv for a fixed slot axis")
+            raise ValueError(
+                "FixedAgents (keep_finished_agents) does not apply to flows (timed scenarios): flights "
+                "enter and leave; use nfair_env.vector_env or NfairTorchRLEnv for a fixed slot axis"
+            )
         self.agents: list[str] = []
         self._slot = {a: i for i, a in enumerate(env.possible_agents)}
         n = len(self._slot)
         self._ended_term = np.zeros(n, bool)
         self._ended_trunc = np.zeros(n, bool)
-        self._frozen_obs: np.ndarray | None = None
+        self._frozen_obs = np.zeros((n, 0), np.float32)  # (N, obs_dim) from the first reset
 
     def reset(self, seed: int | None = None, options: dict | None = None):
         obs, infos = self.env.reset(seed=seed, options=options)
