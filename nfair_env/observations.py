@@ -148,8 +148,8 @@ def build_observations(
     Args:
         pos: (B, N, 3) C-contiguous float64. heading: (B, N) rad. vel: (B, N, 3) current
             velocities, or None (the dense path does not read them; the sparse path then
-            derives them from heading, u and w). u, w_vert: (B, N) horizontal and vertical speed. goal: (B, N, 3) C-contiguous
-            float64. goal_heading: (B, N).
+            derives them from heading, u and w). u, w_vert: (B, N) horizontal and vertical
+            speed. goal: (B, N, 3) C-contiguous float64. goal_heading: (B, N).
             active: (B, N) bool (inactive slots still get their own features, but are never
             anyone's neighbour).
         static_own: (B, N, 5) the constant limit features (entries 8-12).
