@@ -95,7 +95,7 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
 
     ref_name = SUITE_REFERENCE.get(suite, "nf")
     nf = _score(evaluate_suite(ref_name, suite, progress=progress))
-    rows = []
+    rows: list[dict[str, Any]] = []
     logged = _log_scores(run, suite) if from_log else {}
     for c in cands:  # a handful of checkpoints
         if from_log:
@@ -113,7 +113,8 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
                                 "(train with --eval-suite, or select without --from-log)")
     criterion = SUITE_CRITERION.get(suite, "efficiency")
     if criterion == "los":
-        flow = all(r.get("los_per_flight_hour") is not None for r in [*rows, nf])
+        flow = nf.get("los_per_flight_hour") is not None and all(
+            r.get("los_per_flight_hour") is not None for r in rows)
         ref_arrival = _los_arrival(nf, flow)[1]
         ok = [r for r in rows if r["collisions"] == 0 and _los_arrival(r, flow)[1] >= ref_arrival - ARRIVAL_SLACK]
         pool = ok or rows
