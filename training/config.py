@@ -82,6 +82,8 @@ class TrainConfig:
             ``eval_episodes`` held-out seeds of the training scenario.
         log_std_init: initial log std in [-20, 5] (None: the kind's default).
         algo_kwargs, policy_kwargs: SB3 settings overriding the defaults.
+        features_extractor: None (SB3's flat MLP) or "attention": attention over the neighbours
+            in sensing range (:mod:`training.attention`, docs/attention.md), any kind.
     """
 
     algo: str = "ppo"
@@ -102,6 +104,7 @@ class TrainConfig:
     log_std_init: float | None = None
     algo_kwargs: Mapping[str, Any] | None = None
     policy_kwargs: Mapping[str, Any] | None = None
+    features_extractor: str | None = None
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
@@ -121,6 +124,10 @@ class TrainConfig:
             v = getattr(self, k)
             if v is not None:
                 set_(self, k, dict(require_mapping(k, v)))
+        if self.features_extractor is not None:
+            from .attention import extractor_class
+
+            extractor_class(self.features_extractor)
         if self.eval_suite is not None:
             from .suites import SUITES
 

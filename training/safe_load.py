@@ -8,7 +8,9 @@ entry, so a crafted zip runs any code at load time. :func:`load_model` never doe
   nfair metadata (:data:`REBUILT_KEYS`): the policy class from the algorithm and the policy
   name, the observation and action spaces from the recorded scenario, env settings and hook
   (checked against the space the zip describes in readable form), the clip-range schedules
-  as constants from the recorded values, and ``None`` for what inference and a resume do not
+  as constants from the recorded values, a features extractor's policy kwargs from the
+  metadata with the class named in an allow-list (:data:`training.attention.FEATURES_EXTRACTORS`),
+  and ``None`` for what inference and a resume do not
   need (``_last_obs``, the episode buffers, the buffer classes; SB3 rebuilds them). Any other
   ``:serialized:`` entry is refused with an error naming the key; it is never unpickled.
 * the weights come from ``<stem>.safetensors`` beside the zip when it is there and matches
@@ -65,6 +67,8 @@ REBUILT_KEYS = {
     "ep_info_buffer": "None (recreated by learn)",
     "ep_success_buffer": "None (recreated by learn)",
     "action_noise": "None",
+    "policy_kwargs": "as saved when plain JSON; with a features extractor, the metadata's policy_kwargs and the "
+                     "class its name gives in training.attention.FEATURES_EXTRACTORS",
 }
 _NONE_KEYS = ("lr_schedule", "rollout_buffer_class", "replay_buffer_class", "_last_obs", "_last_original_obs",
               "_last_episode_starts", "ep_info_buffer", "ep_success_buffer", "action_noise")
@@ -299,6 +303,45 @@ def policy_class_of(algo_cls: Any, meta: dict[str, Any], recorded: Any, where: s
     return cls
 
 
+def policy_kwargs_of(recorded: Any, meta: dict[str, Any], where: str) -> Any:
+    """The policy kwargs: the zip's own when plain JSON; a features extractor's rebuilt from the metadata.
+
+    A model with ``meta["features_extractor"]`` (a name) gets ``meta["policy_kwargs"]`` (plain
+    JSON) plus the class of that name from the allow-list
+    :data:`training.attention.FEATURES_EXTRACTORS`; the zip's pickle is never read, and its
+    readable description must name the same class and agree on every plain entry.
+
+    Raises:
+        UnsafeModelError: serialized kwargs without a registered extractor name, or a name
+            outside the allow-list.
+        InputError: the zip's readable description differs from the metadata.
+    """
+    name = meta.get("features_extractor")
+    if name is None:
+        if is_serialized(recorded):
+            raise UnsafeModelError(f"{where}: data entry 'policy_kwargs' is serialized code (a cloudpickle) and the "
+                                   "metadata names no features extractor to rebuild it from; refused")
+        return recorded
+    from .attention import FEATURES_EXTRACTORS
+
+    if not isinstance(name, str) or name not in FEATURES_EXTRACTORS:
+        raise UnsafeModelError(f"{where}: the metadata's features_extractor {name!r} is not one of "
+                               f"{sorted(FEATURES_EXTRACTORS)}; importing it would run code the file names")
+    cls = FEATURES_EXTRACTORS[name]
+    pk = meta.get("policy_kwargs")
+    if not isinstance(pk, dict) or "features_extractor_class" in pk:
+        raise UnsafeModelError(f"{where}: the metadata's policy_kwargs must be plain JSON without a class")
+    if isinstance(recorded, dict):
+        bad = [k for k, v in recorded.items() if not k.startswith(":") and k != "features_extractor_class"
+               and k != "device" and json.dumps(v, sort_keys=True) != json.dumps(pk.get(k), sort_keys=True)]
+        named = recorded.get("features_extractor_class")
+        if named is not None and str(named) != str(cls):
+            bad.append(f"features_extractor_class {named} vs {cls}")
+        if bad:
+            raise InputError("model", f"{where}: data entry 'policy_kwargs' differs from the metadata's ({bad})")
+    return {**pk, "features_extractor_class": cls}
+
+
 def rebuild_data(data: dict[str, Any], meta: dict[str, Any], algo_cls: Any, spaces: tuple[Any, Any],
                  where: str) -> dict[str, Any]:
     """The ``data`` dict SB3's ``load`` would produce, with every serialized entry rebuilt.
@@ -332,6 +375,8 @@ def rebuild_data(data: dict[str, Any], meta: dict[str, Any], algo_cls: Any, spac
         if tf is None:
             tf = inspect.signature(algo_cls.__init__).parameters["train_freq"].default
         out["train_freq"] = tuple(tf) if isinstance(tf, list) else tf
+    if "policy_kwargs" in data:
+        out["policy_kwargs"] = policy_kwargs_of(data["policy_kwargs"], meta, where)
     if isinstance(out.get("policy_kwargs"), dict):
         out["policy_kwargs"] = {k: v for k, v in out["policy_kwargs"].items() if k != "device"}
     if isinstance(out.get("learning_rate"), bool) or not isinstance(out.get("learning_rate"), (int, float)):

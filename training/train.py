@@ -397,7 +397,7 @@ def train(config: Any = None, out_dir: str | os.PathLike = "runs/ppo", resume: b
         log_std_init=config.log_std_init, algo_kwargs=config.algo_kwargs, policy_kwargs=config.policy_kwargs,
         progress_bar=progress_bar, tensorboard=tensorboard, callbacks=callbacks,
         save_replay_buffer=save_replay_buffer, torch_threads=torch_threads, verbose=verbose, config=config,
-        eval_suite=config.eval_suite, trust_code=trust_code,
+        eval_suite=config.eval_suite, trust_code=trust_code, features_extractor=config.features_extractor,
     )
 
 
@@ -435,6 +435,7 @@ def _train_run(
     config: Any = None,
     eval_suite: str | None = None,
     trust_code: bool = False,
+    features_extractor: str | None = None,
 ) -> TrainResult:
     """The training loop behind :func:`train`, one keyword per setting, already validated by the
     :class:`~training.config.TrainConfig` that :func:`train` builds (call :func:`train`).
@@ -469,6 +470,7 @@ def _train_run(
         log_std_init: initial log std (default -1.5 residual, 0 otherwise; PPO; SAC residual).
         algo_kwargs: SB3 hyperparameters overriding :func:`default_algo_kwargs`.
         policy_kwargs: SB3 policy kwargs overriding :func:`default_policy_kwargs`.
+        features_extractor: None or a :data:`training.attention.FEATURES_EXTRACTORS` name.
         eval_suite: evaluate on this validation suite's scenarios and seeds (a ``-val`` suite of
             :mod:`training.suites`) instead of ``eval_episodes`` seeds of the training scenario.
         progress_bar: show a tqdm progress bar.
@@ -558,6 +560,7 @@ def _train_run(
             **_scenario_meta(scenario), "env_kwargs": env_kwargs_full, "n_envs": int(n_envs), "seed": int(seed),
             "algo_kwargs": ak, "policy_kwargs": pk,
             "schedule": schedule, "decision_every": int(decision_every),
+            **({"features_extractor": features_extractor} if features_extractor else {}),
             "cooperation": float(cooperation) if schedule is not None else None,
             "log_std_init": ((DEFAULT_LOG_STD if log_std_init is None else float(log_std_init)) if residual
                              else log_std_init),
@@ -603,6 +606,11 @@ def _train_run(
         if algo == "ppo" and "batch_size" not in (algo_kwargs or {}):
             ak["batch_size"] = _fitting_batch_size(int(ak["n_steps"]) * venv.num_envs, int(ak["batch_size"]))
             meta["algo_kwargs"] = run_meta["algo_kwargs"] = ak
+        if meta.get("features_extractor"):  # the class for SB3, its name and kwargs for the metadata
+            from .attention import policy_kwargs_for
+
+            pk, meta["policy_kwargs"] = policy_kwargs_for(meta["features_extractor"], pk, venv.sim.obs_dim)
+            run_meta["policy_kwargs"] = meta["policy_kwargs"]
         try:
             model = Algo("MlpPolicy", venv_m, seed=int(seed), device="cpu", policy_kwargs=pk, tensorboard_log=tb,
                          verbose=verbose, **ak)
