@@ -126,6 +126,31 @@ def test_weights_cover_the_present_neighbours_only():
     np.testing.assert_allclose(features(ex, obs)[:, -1], np.log1p(present.sum(1)), atol=1e-6)
 
 
+def test_equals_plain_multi_head_attention_over_the_present_neighbours():
+    """The folded computation is softmax(q.k / sqrt(d_h)) v per head over the present tokens only."""
+    rng = np.random.default_rng(5)
+    k, b, d, h = 5, 6, 16, 4
+    present = rng.random((b, k)) < 0.7
+    present[0] = True
+    obs = make_obs(rng, b, k, present)
+    ex = extractor(k, embed_dim=d, n_heads=h)
+    x = torch.as_tensor(obs)
+    with torch.no_grad():
+        got = ex(x)
+        own, tokens, mask = ex.split(x)
+        e_own, e_tok = ex.own(own), ex.token(tokens)
+        for i in range(b):  # bounded: 6 rows
+            keep = mask[i]
+            if not keep.any():
+                continue
+            q = ex.q(e_own[i]).reshape(h, d // h)
+            keys = ex.k(e_tok[i, keep]).reshape(-1, h, d // h)
+            vals = ex.v(e_tok[i, keep]).reshape(-1, h, d // h)
+            a = torch.softmax(torch.einsum("hj,khj->hk", q, keys) / np.sqrt(d // h), dim=-1)
+            pooled = ex.out(torch.einsum("hk,khj->hj", a, vals).reshape(d))
+            np.testing.assert_allclose(got[i, d:2 * d].numpy(), pooled.numpy(), atol=1e-5)
+
+
 def test_hook_features_are_read_as_ownship_features():
     """A hook's appended entries (residual action, schedule features) feed the ownship embedding."""
     rng = np.random.default_rng(4)

@@ -81,8 +81,8 @@ class NeighbourAttention(BaseFeaturesExtractor):
         self.own = _mlp(OWN_DIM + extra, embed_dim)
         self.token = _mlp(NEIGHBOUR_DIM, embed_dim)
         self.q = nn.Linear(embed_dim, embed_dim)
-        self.k = nn.Linear(embed_dim, embed_dim)
-        self.v = nn.Linear(embed_dim, embed_dim)
+        self.k = nn.Linear(embed_dim, embed_dim, bias=False)  # a key bias cancels in the softmax
+        self.v = nn.Linear(embed_dim, embed_dim, bias=False)
         self.out = nn.Linear(embed_dim, embed_dim, bias=False)  # no bias: no neighbour pools to 0
 
     def split(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -101,19 +101,24 @@ class NeighbourAttention(BaseFeaturesExtractor):
 
     def _attend(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         own, tokens, mask = self.split(obs)
-        b, k, h = obs.shape[0], self.n_neighbours, self.n_heads
-        dh = self.embed_dim // h
+        b, h = obs.shape[0], self.n_heads
+        d = self.embed_dim
+        dh = d // h
         e_own = self.own(own)  # (B, d)
         e_tok = self.token(tokens)  # (B, K, d)
-        q = self.q(e_own).reshape(b, h, 1, dh)
-        keys = self.k(e_tok).reshape(b, k, h, dh).transpose(1, 2)  # (B, H, K, dh)
-        vals = self.v(e_tok).reshape(b, k, h, dh).transpose(1, 2)
-        scores = (q * keys).sum(-1) / math.sqrt(dh)  # (B, H, K)
+        # q_h . (W_k e_k)_h = (W_k,h^T q_h) . e_k: the key projection folded into the query, and
+        # sum_k a_hk (W_v e_k)_h = W_v,h (sum_k a_hk e_k): the value one after the pooling
+        # (the same attention, without K d x d products per row)
+        q = self.q(e_own).reshape(b, h, dh)
+        qk = torch.einsum("bhj,hjd->bhd", q, self.k.weight.reshape(h, dh, d))
+        scores = torch.einsum("bkd,bhd->bhk", e_tok, qk) / math.sqrt(dh)  # (B, H, K)
         m = mask[:, None, :]
         scores = scores.masked_fill(~m, torch.finfo(scores.dtype).min)
         # an absent neighbour: exp(min - max) is exactly 0; none present: uniform, then zeroed
         a = torch.softmax(scores, dim=-1) * m
-        pooled = self.out((a[..., None] * vals).sum(2).reshape(b, self.embed_dim))  # (B, d), 0 if none
+        z = torch.einsum("bhk,bkd->bhd", a, e_tok)  # (B, H, d), 0 if none
+        heads = torch.einsum("bhd,hjd->bhj", z, self.v.weight.reshape(h, dh, d))  # (B, H, dh)
+        pooled = self.out(heads.reshape(b, d))  # (B, d), 0 if none
         count = torch.log1p(mask.sum(1, keepdim=True).to(obs.dtype))
         return torch.cat([e_own, pooled, count], dim=1), a
 
