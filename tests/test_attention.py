@@ -28,9 +28,18 @@ from training.attention import NeighbourAttention, extractor_class, policy_kwarg
 
 torch.set_num_threads(1)
 
-FLOW_ENV = {"substeps": 1, "density": 60.0, "radius": 60 * 1852.0, "duration": 600.0, "warmup": 100.0,
-            "flight_levels": [300], "speed_spread": 0.2, "slots": 16, "n_neighbours": 16,
-            "sensing_radius": 25 * 1852.0}
+FLOW_ENV = {
+    "substeps": 1,
+    "density": 60.0,
+    "radius": 60 * 1852.0,
+    "duration": 600.0,
+    "warmup": 100.0,
+    "flight_levels": [300],
+    "speed_spread": 0.2,
+    "slots": 16,
+    "n_neighbours": 16,
+    "sensing_radius": 25 * 1852.0,
+}
 
 
 def box(k: int, extra: int = 0) -> spaces.Box:
@@ -40,7 +49,7 @@ def box(k: int, extra: int = 0) -> spaces.Box:
 def make_obs(rng: np.random.Generator, b: int, k: int, present: np.ndarray, extra: int = 0) -> np.ndarray:
     """(b, D) observations in the env's layout: neighbour blocks with their flag, absent ones all zero."""
     obs = rng.normal(size=(b, OWN_DIM + k * NEIGHBOUR_DIM + extra)).astype(np.float32)
-    blocks = obs[:, OWN_DIM:OWN_DIM + k * NEIGHBOUR_DIM].reshape(b, k, NEIGHBOUR_DIM)
+    blocks = obs[:, OWN_DIM : OWN_DIM + k * NEIGHBOUR_DIM].reshape(b, k, NEIGHBOUR_DIM)
     blocks[..., 7] = 1.0
     blocks *= present[..., None]
     return obs
@@ -66,9 +75,9 @@ def test_permuting_neighbour_blocks_leaves_the_features_unchanged():
     assert ref.shape == (b, ex.features_dim) == (b, 2 * 64 + 1)
     for trial in range(5):
         perm = np.random.default_rng(trial + 1).permutation(k)
-        blocks = obs[:, OWN_DIM:OWN_DIM + k * NEIGHBOUR_DIM].reshape(b, k, NEIGHBOUR_DIM)
+        blocks = obs[:, OWN_DIM : OWN_DIM + k * NEIGHBOUR_DIM].reshape(b, k, NEIGHBOUR_DIM)
         shuffled = obs.copy()
-        shuffled[:, OWN_DIM:OWN_DIM + k * NEIGHBOUR_DIM] = blocks[:, perm].reshape(b, -1)
+        shuffled[:, OWN_DIM : OWN_DIM + k * NEIGHBOUR_DIM] = blocks[:, perm].reshape(b, -1)
         np.testing.assert_allclose(features(ex, shuffled), ref, rtol=0, atol=1e-6)
 
 
@@ -84,8 +93,8 @@ def test_an_absent_padded_block_changes_nothing():
     np.testing.assert_allclose(features(big, padded), features(small, obs), rtol=0, atol=1e-6)
     # absent blocks anywhere among the present ones: the same
     moved = padded.copy()
-    moved[:, OWN_DIM:OWN_DIM + NEIGHBOUR_DIM] = 0.0
-    moved[:, OWN_DIM + NEIGHBOUR_DIM:end + NEIGHBOUR_DIM] = obs[:, OWN_DIM:end]
+    moved[:, OWN_DIM : OWN_DIM + NEIGHBOUR_DIM] = 0.0
+    moved[:, OWN_DIM + NEIGHBOUR_DIM : end + NEIGHBOUR_DIM] = obs[:, OWN_DIM:end]
     np.testing.assert_allclose(features(big, moved), features(small, obs), rtol=0, atol=1e-6)
 
 
@@ -148,7 +157,7 @@ def test_equals_plain_multi_head_attention_over_the_present_neighbours():
             vals = ex.v(e_tok[i, keep]).reshape(-1, h, d // h)
             a = torch.softmax(torch.einsum("hj,khj->hk", q, keys) / np.sqrt(d // h), dim=-1)
             pooled = ex.out(torch.einsum("hk,khj->hj", a, vals).reshape(d))
-            np.testing.assert_allclose(got[i, d:2 * d].numpy(), pooled.numpy(), atol=1e-5)
+            np.testing.assert_allclose(got[i, d : 2 * d].numpy(), pooled.numpy(), atol=1e-5)
 
 
 def test_hook_features_are_read_as_ownship_features():
@@ -178,8 +187,9 @@ def test_bad_settings_raise_naming_the_field():
         TrainConfig(features_extractor="mlp")
     cfg = TrainConfig(features_extractor="attention")
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg
-    sb3, recorded = policy_kwargs_for("attention", {"net_arch": [64], "features_extractor_kwargs": {"n_heads": 2}},
-                                      OWN_DIM + 16 * NEIGHBOUR_DIM)
+    sb3, recorded = policy_kwargs_for(
+        "attention", {"net_arch": [64], "features_extractor_kwargs": {"n_heads": 2}}, OWN_DIM + 16 * NEIGHBOUR_DIM
+    )
     assert sb3["features_extractor_class"] is NeighbourAttention
     assert recorded == {"net_arch": [64], "features_extractor_kwargs": {"n_heads": 2, "n_neighbours": 16}}
     json.dumps(recorded)  # what the metadata records is plain JSON
@@ -210,10 +220,18 @@ def trained(tmp_path_factory):
     from training.vec_env import NfairVecEnv
 
     out = tmp_path_factory.mktemp("att") / "run"
-    cfg = TrainConfig(scenario="flow", timesteps=300, seed=0, n_envs=1, env_kwargs=FLOW_ENV, eval_every=0,
-                      checkpoint_every=0, features_extractor="attention",
-                      policy_kwargs={"features_extractor_kwargs": {"embed_dim": 32, "n_heads": 2}},
-                      algo_kwargs={"n_steps": 20, "batch_size": 64, "n_epochs": 1})
+    cfg = TrainConfig(
+        scenario="flow",
+        timesteps=300,
+        seed=0,
+        n_envs=1,
+        env_kwargs=FLOW_ENV,
+        eval_every=0,
+        checkpoint_every=0,
+        features_extractor="attention",
+        policy_kwargs={"features_extractor_kwargs": {"embed_dim": 32, "n_heads": 2}},
+        algo_kwargs={"n_steps": 20, "batch_size": 64, "n_epochs": 1},
+    )
     res = train(cfg, out_dir=out, tensorboard=False)
     venv = NfairVecEnv("flow", n_envs=1, env_kwargs=FLOW_ENV, seed=5)
     rows = [venv.reset()]
@@ -299,8 +317,9 @@ def test_the_policy_kwargs_pickle_is_never_read(trained, tmp_path):
     _poison(z, lambda d: d["policy_kwargs"].update({":serialized:": payload}))
     model, _ = load_sb3_model(z)
     assert not marker.exists()
-    np.testing.assert_array_equal(model.predict(obs, deterministic=True)[0],
-                                  res.model.predict(obs, deterministic=True)[0])
+    np.testing.assert_array_equal(
+        model.predict(obs, deterministic=True)[0], res.model.predict(obs, deterministic=True)[0]
+    )
     z = _copy(res.model_path, tmp_path / "b")  # a name outside the allow-list
     _poison(z, lambda d: None, lambda m: m.update(features_extractor="os.system"))
     with pytest.raises(UnsafeModelError, match="features_extractor 'os.system'"):
@@ -324,11 +343,21 @@ def test_mvp_params_schedule_trains_with_attention(tmp_path):
     from training.train import train
 
     env = {**FLOW_ENV, "slots": 8, "reward_weights": dict(SCHEDULE_REWARD_WEIGHTS)}
-    cfg = TrainConfig(schedule="mvp-params", scenario="flow", timesteps=100, seed=0, n_envs=1, env_kwargs=env,
-                      decision_every=5, reference="mvp", eval_every=0, checkpoint_every=0,
-                      features_extractor="attention",
-                      policy_kwargs={"features_extractor_kwargs": {"embed_dim": 16, "n_heads": 2}},
-                      algo_kwargs={"n_steps": 16, "batch_size": 64, "n_epochs": 1})
+    cfg = TrainConfig(
+        schedule="mvp-params",
+        scenario="flow",
+        timesteps=100,
+        seed=0,
+        n_envs=1,
+        env_kwargs=env,
+        decision_every=5,
+        reference="mvp",
+        eval_every=0,
+        checkpoint_every=0,
+        features_extractor="attention",
+        policy_kwargs={"features_extractor_kwargs": {"embed_dim": 16, "n_heads": 2}},
+        algo_kwargs={"n_steps": 16, "batch_size": 64, "n_epochs": 1},
+    )
     res = train(cfg, out_dir=tmp_path / "sched", tensorboard=False)
     model, _ = load_sb3_model(res.model_path)
     ex = model.policy.features_extractor

@@ -62,8 +62,7 @@ class NeighbourAttention(BaseFeaturesExtractor):
     ``forward(obs (B, D)) -> (B, 2 d + 1)`` float32.
     """
 
-    def __init__(self, observation_space: spaces.Box, n_neighbours: int, embed_dim: int = 64,
-                 n_heads: int = 4) -> None:
+    def __init__(self, observation_space: spaces.Box, n_neighbours: int, embed_dim: int = 64, n_heads: int = 4) -> None:
         require_int("n_neighbours", n_neighbours, min_value=0, max_value=1000)
         require_int("embed_dim", embed_dim, min_value=1, max_value=4096)
         require_int("n_heads", n_heads, min_value=1, max_value=64)
@@ -74,8 +73,11 @@ class NeighbourAttention(BaseFeaturesExtractor):
         dim = int(observation_space.shape[0])
         extra = dim - OWN_DIM - n_neighbours * NEIGHBOUR_DIM
         if extra < 0:
-            raise InputError("n_neighbours", f"n_neighbours={n_neighbours} needs observations of at least "
-                                             f"{OWN_DIM + n_neighbours * NEIGHBOUR_DIM} entries, got {dim}")
+            raise InputError(
+                "n_neighbours",
+                f"n_neighbours={n_neighbours} needs observations of at least "
+                f"{OWN_DIM + n_neighbours * NEIGHBOUR_DIM} entries, got {dim}",
+            )
         super().__init__(observation_space, features_dim=2 * embed_dim + 1)
         self.n_neighbours, self.extra, self.embed_dim, self.n_heads = n_neighbours, extra, embed_dim, n_heads
         self.own = _mlp(OWN_DIM + extra, embed_dim)
@@ -136,8 +138,9 @@ def extractor_class(name: str) -> type[BaseFeaturesExtractor]:
     try:
         return FEATURES_EXTRACTORS[name]
     except (KeyError, TypeError):
-        raise InputError("features_extractor", f"features_extractor must be one of {sorted(FEATURES_EXTRACTORS)}, "
-                                               f"got {name!r}") from None
+        raise InputError(
+            "features_extractor", f"features_extractor must be one of {sorted(FEATURES_EXTRACTORS)}, got {name!r}"
+        ) from None
 
 
 def policy_kwargs_for(name: str, policy_kwargs: Mapping[str, Any], base_obs_dim: int) -> tuple[dict, dict]:
