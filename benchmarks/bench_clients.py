@@ -14,7 +14,7 @@ their own venvs, see the README, "Use with RL libraries"):
   as one ``batch_size=(64,)`` ``EnvBase`` over the batched simulator (same keys, copy axis first).
 * ``RLlib``: ``MultiAgentEnvRunner.sample(random_actions=True)`` in the driver (0 env
   runners) over :class:`nfair_env.wrappers.rllib.NfairMultiAgentEnv`.
-* ``AgileRL``: ``AsyncPettingZooVecEnv`` (1 subprocess copy, ``keep_finished_agents``),
+* ``AgileRL``: ``AsyncPettingZooVecEnv`` (1 subprocess copy, ``FixedAgents``),
   random actions; frozen aircraft count as agent steps (AgileRL steps them).
 
 Traffic: scenario ``random`` with N = 5 and 20 aircraft, episodes of at most 500 steps
@@ -125,12 +125,18 @@ def bench_rllib(n: int, steps: int) -> tuple[int, float]:
     return int(sum(e.agent_steps() for e in episodes)), dt
 
 
+def _fixed_agents_env(**kwargs):
+    from nfair_env.wrappers import FixedAgents
+
+    return FixedAgents(nfair_env.parallel_env(**kwargs))
+
+
 def bench_agilerl(n: int, steps: int) -> tuple[int, float]:
     import functools
 
     from agilerl.vector.pz_async_vec_env import AsyncPettingZooVecEnv
 
-    fn = functools.partial(nfair_env.parallel_env, keep_finished_agents=True, **_env_kwargs(n))
+    fn = functools.partial(_fixed_agents_env, **_env_kwargs(n))
     env = AsyncPettingZooVecEnv([fn])
     rng = np.random.default_rng(0)
     env.reset(seed=0)

@@ -1,4 +1,4 @@
-"""AgileRL IPPO on nfair with a fixed agent count (``keep_finished_agents=True``).
+"""AgileRL IPPO on nfair with a fixed agent count (``nfair_env.wrappers.FixedAgents``).
 
     pip install torch==2.13.0 && pip install -e ".[agilerl]"   # agilerl + peft (import agilerl needs peft)
     python examples/agilerl_ippo.py --scenario paper5 --iterations 3 --num-envs 2
@@ -38,7 +38,9 @@ def parse_args(argv=None) -> argparse.Namespace:
 def make_env(scenario: str, max_cycles: int):
     import nfair_env
 
-    return nfair_env.parallel_env(scenario=scenario, max_cycles=max_cycles, keep_finished_agents=True)
+    from nfair_env.wrappers import FixedAgents
+
+    return FixedAgents(nfair_env.parallel_env(scenario=scenario, max_cycles=max_cycles))
 
 
 def main(argv=None) -> int:

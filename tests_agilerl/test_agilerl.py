@@ -21,8 +21,10 @@ from early_finisher import arrive_at_step_six as early_finishers  # noqa: E402
 def test_async_vec_env_keeps_every_agent_and_resets():
     from agilerl.vector.pz_async_vec_env import AsyncPettingZooVecEnv
 
-    env = AsyncPettingZooVecEnv([lambda: nfair_env.parallel_env(scenario=early_finishers(), max_cycles=9,
-                                                                keep_finished_agents=True)] * 2)
+    from nfair_env.wrappers import FixedAgents
+
+    env = AsyncPettingZooVecEnv([lambda: FixedAgents(nfair_env.parallel_env(scenario=early_finishers(),
+                                                                            max_cycles=9))] * 2)
     try:
         obs, _ = env.reset(seed=0)
         rng = np.random.default_rng(0)
