@@ -53,6 +53,8 @@ from .sim.kernels import normalised_separation as _normalised_separation
 
 __all__ = [
     "ConflictResult",
+    "BatchConflictResult",
+    "detect_batch",
     "SeparationResult",
     "detect",
     "collisions",
@@ -185,6 +187,19 @@ def _pair_max(v: float | np.ndarray, i: np.ndarray, j: np.ndarray) -> float | np
     if isinstance(v, float):
         return v
     return np.maximum(v.take(i), v.take(j))
+
+
+def _pair_max2(
+    v_o: float | np.ndarray, v_n: float | np.ndarray, i: np.ndarray, j: np.ndarray
+) -> float | np.ndarray:
+    """The pair's (larger) value of a per-aircraft quantity, ownship i and intruder j."""
+    if v_o is v_n:
+        return _pair_max(v_o, i, j)
+    if isinstance(v_o, float) and isinstance(v_n, float):
+        return max(v_o, v_n)
+    vo = v_o if isinstance(v_o, float) else v_o.take(i)
+    vn = v_n if isinstance(v_n, float) else v_n.take(j)
+    return np.maximum(vo, vn)
 
 
 def _vmax(v: float | np.ndarray) -> float:
@@ -354,7 +369,59 @@ def detect(
         r = (_vmax(sh) + T * vmax) * (1.0 + _RADIUS_SLACK) + 16.0 * _EPS * scale
         i, j = _tree_pairs(mid, r)
     n_cand = int(i.shape[0])
+    i, j, li, ci, tcpa, dcpa2, t_in, t_out = _exact_tests(p, v, p, v, i, j, sh, sh, sv, sv, T, f2, fv)
 
+    presorted = dense
+    conf_pairs, order = _sorted_pairs(i.take(ci), j.take(ci), n, presorted)
+    if order is not None:
+        ci = ci.take(order)
+    los_pairs, _ = _sorted_pairs(i.take(li), j.take(li), n, presorted)
+    if ci.shape[0] == 0:
+        return ConflictResult(los_pairs, conf_pairs, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
+    return ConflictResult(
+        los_pairs=los_pairs,
+        conflict_pairs=conf_pairs,
+        tcpa=_ro(tcpa.take(ci)),
+        dcpa=_ro(np.sqrt(dcpa2.take(ci))),
+        t_in=_ro(t_in.take(ci)),
+        t_out=_ro(t_out.take(ci)),
+        n_candidates=n_cand,
+    )
+
+
+def _take(x: float | np.ndarray, k: np.ndarray) -> float | np.ndarray:
+    """``x`` at the pairs ``k``: a scalar stays a scalar."""
+    return x if isinstance(x, float) else x.take(k)
+
+
+def _exact_tests(
+    po: np.ndarray,
+    vo: np.ndarray,
+    pn: np.ndarray,
+    vn: np.ndarray,
+    i: np.ndarray,
+    j: np.ndarray,
+    sh_o: float | np.ndarray,
+    sh_n: float | np.ndarray,
+    sv_o: float | np.ndarray,
+    sv_n: float | np.ndarray,
+    T: float | np.ndarray,
+    f2: float | np.ndarray,
+    fv: float | np.ndarray,
+) -> tuple[np.ndarray, ...]:
+    """BlueSky's exact LoS and conflict tests on the candidate pairs (ownship i, intruder j).
+
+    The one implementation of the module docstring's formulas, shared by :func:`detect` and
+    :func:`detect_batch`. ``po``/``vo`` are the ownships' and ``pn``/``vn`` the intruders'
+    (3, N) component rows (the same arrays when both sides see one state); ``sh_*``/``sv_*``
+    their zones (scalar or (N,)); ``T``, ``f2``, ``fv`` the lookahead and floors, scalar or
+    one per candidate pair.
+
+    Returns:
+        (i, j, li, ci, tcpa, dcpa2, t_in, t_out): the candidates left by the vertical
+        pre-filter, the indices into them of the LoS pairs and of the conflict pairs, and
+        the survivors' tcpa, dcpa^2, t_in, t_out.
+    """
     # ---- vertical pre-filter, on all candidates (removes most level pairs) ----
     # With h(t) = dz + dvs t, the set {t : |h(t)| < H} = (t_in_v, t_out_v) meets (0, T) iff
     # the segment h([0, T]) meets (-H, H), i.e. iff |dz + dvs T / 2| < H + |dvs| T / 2
@@ -362,12 +429,11 @@ def detect(
     # necessary for a conflict (t_in_v <= t_in < T, t_out_v >= t_out > 0) and for a LoS
     # (|dz| < H). The relative slack dominates the rounding of both this and the exact test
     # (errors are a few ulp of |dz| + |dvs| T <= 3 (H + |dvs| T / 2) near the boundary).
-    pz, vz = p[2], v[2]
-    dz = pz.take(j)
-    dz -= pz.take(i)
-    dvs = vz.take(j)
-    dvs -= vz.take(i)
-    hpz = _pair_max(sv, i, j)
+    dz = pn[2].take(j)
+    dz -= po[2].take(i)
+    dvs = vn[2].take(j)
+    dvs -= vo[2].take(i)
+    hpz = _pair_max2(sv_o, sv_n, i, j)
     half = 0.5 * T
     reach = np.abs(dvs)
     reach *= half
@@ -382,8 +448,8 @@ def detect(
     j = j.take(keep)
     dz = dz.take(keep)
     dvs = dvs.take(keep)
-    if not isinstance(hpz, float):
-        hpz = hpz.take(keep)
+    hpz = _take(hpz, keep)
+    T, f2, fv = _take(T, keep), _take(f2, keep), _take(fv, keep)
 
     # Exact vertical interval on the survivors. Pairs below the floor get dvs = +/-0, and
     # IEEE division then yields the level answer: (-inf, +inf) when |dz| < H; otherwise
@@ -400,22 +466,21 @@ def detect(
     del tb, dvs
 
     # ---- horizontal CPA on the survivors ----
-    px, py, vx, vy = p[0], p[1], v[0], v[1]
-    dx = px.take(j)
-    dx -= px.take(i)
-    dy = py.take(j)
-    dy -= py.take(i)
-    du = vx.take(j)
-    du -= vx.take(i)
-    dw = vy.take(j)
-    dw -= vy.take(i)
-    R = _pair_max(sh, i, j)
+    dx = pn[0].take(j)
+    dx -= po[0].take(i)
+    dy = pn[1].take(j)
+    dy -= po[1].take(i)
+    du = vn[0].take(j)
+    du -= vo[0].take(i)
+    dw = vn[1].take(j)
+    dw -= vo[1].take(i)
+    R = _pair_max2(sh_o, sh_n, i, j)
     R2 = R * R
     d2 = dx * dx
     d2 += dy * dy
     # LoS: exact test (the shared hypot) on the few pairs that pass a slack pre-test
     li = np.flatnonzero((d2 < R2 * (1.0 + _RADIUS_SLACK)) & (np.abs(dz) < hpz))
-    R_l = R if isinstance(R, float) else R.take(li)
+    R_l = _take(R, li)
     li = li.take(np.flatnonzero(_horizontal_distance(dx.take(li), dy.take(li)) < R_l))
 
     tcpa, dcpa2, dv2 = horizontal_cpa(dx, dy, du, dw, f2)
@@ -431,24 +496,7 @@ def detect(
     t_out = np.add(tcpa, dth, out=dth)
     np.minimum(t_out, tout_v, out=t_out)
     conf = hconf & (t_in <= t_out) & (t_out > 0.0) & (t_in < T)
-
-    presorted = dense
-    ci = np.flatnonzero(conf)
-    conf_pairs, order = _sorted_pairs(i.take(ci), j.take(ci), n, presorted)
-    if order is not None:
-        ci = ci.take(order)
-    los_pairs, _ = _sorted_pairs(i.take(li), j.take(li), n, presorted)
-    if ci.shape[0] == 0:
-        return ConflictResult(los_pairs, conf_pairs, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
-    return ConflictResult(
-        los_pairs=los_pairs,
-        conflict_pairs=conf_pairs,
-        tcpa=_ro(tcpa.take(ci)),
-        dcpa=_ro(np.sqrt(dcpa2.take(ci))),
-        t_in=_ro(t_in.take(ci)),
-        t_out=_ro(t_out.take(ci)),
-        n_candidates=n_cand,
-    )
+    return i, j, li, np.flatnonzero(conf), tcpa, dcpa2, t_in, t_out
 
 
 # ----------------------------------------------------------------------------------------
@@ -587,3 +635,300 @@ def min_normalised_separation(
     if res.norm_sep.shape[0] == 0:
         return c
     return float(res.norm_sep.min())
+
+
+# ----------------------------------------------------------------------------------------
+# Batched detection: B independent copies, optional ownship / intruder split
+# ----------------------------------------------------------------------------------------
+@dataclass(frozen=True, eq=False)
+class BatchConflictResult:
+    """Output of :func:`detect_batch`. All arrays are read-only.
+
+    Pairs are flat slot indices ``(b N + i, b N + j)`` of two slots of one copy b; unordered
+    (``i < j``, each pair once) or, with ``ordered``, (ownship, intruder) with ``i != j`` (a
+    pair seen from both sides appears twice). Rows are sorted lexicographically.
+
+    Attributes:
+        n: slots per copy (N).
+        ordered: whether the pairs are (ownship, intruder).
+        los_pairs: (K, 2) int64, pairs in loss of separation now.
+        conflict_pairs: (M, 2) int64, pairs in conflict within the (ownship's) lookahead,
+            LoS pairs that stay in LoS included; (0, 2) when detecting LoS only.
+        tcpa, dcpa, t_in, t_out: (M,) float64, as in :class:`ConflictResult`.
+        n_candidates: pairs examined after spatial pruning (diagnostic).
+    """
+
+    n: int
+    ordered: bool
+    los_pairs: np.ndarray
+    conflict_pairs: np.ndarray
+    tcpa: np.ndarray
+    dcpa: np.ndarray
+    t_in: np.ndarray
+    t_out: np.ndarray
+    n_candidates: int = 0
+
+    @property
+    def n_los(self) -> int:
+        """Number of (unordered or ordered) pairs in loss of separation."""
+        return int(self.los_pairs.shape[0])
+
+    @property
+    def n_conflicts(self) -> int:
+        """Number of (unordered or ordered) pairs in conflict (LoS pairs included)."""
+        return int(self.conflict_pairs.shape[0])
+
+    @property
+    def conflict_copy(self) -> np.ndarray:
+        """(M,) int64, the copy b of each conflict pair."""
+        return self.conflict_pairs[:, 0] // self.n
+
+
+def _as_batch_points(a: object, name: str, shape: tuple[int, int] | None = None) -> np.ndarray:
+    arr = np.asarray(a, dtype=np.float64)
+    if arr.ndim != 3 or arr.shape[2] != 3 or (shape is not None and arr.shape[:2] != shape):
+        want = "(B, N, 3)" if shape is None else f"{shape + (3,)}"
+        raise ValueError(f"{name} must have shape {want}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite")
+    return arr
+
+
+def _batch_mask(a: object, name: str, shape: tuple[int, int]) -> np.ndarray:
+    m = np.asarray(a)
+    if m.shape != shape or m.dtype != bool:
+        raise ValueError(f"{name} must be a bool array of shape {shape}, got {m.dtype} {m.shape}")
+    return m.reshape(-1)
+
+
+def _batch_zone(value: object, shape: tuple[int, int], name: str) -> float | np.ndarray:
+    """A scalar (float) or a (B, N) per-slot value, flattened to (B N,); > 0 and finite."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        return _per_aircraft(arr, 0, name)
+    if arr.shape != shape:
+        raise ValueError(f"{name} must be a scalar or have shape {shape}, got {arr.shape}")
+    return _per_aircraft(arr.reshape(-1), arr.size, name)
+
+
+@lru_cache(maxsize=32)
+def _copy_pair_index(b: int, n: int, ordered: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Flat slot indices of every pair within a copy, lexicographically sorted (read-only):
+    i < j, or every i != j when ``ordered``."""
+    if ordered:
+        ti, tj = np.nonzero(~np.eye(n, dtype=bool))
+    else:
+        ti, tj = np.triu_indices(n, 1)
+    base = (np.arange(b, dtype=np.int64) * n)[:, None]
+    gi = (base + ti.astype(np.int64)).reshape(-1)
+    gj = (base + tj.astype(np.int64)).reshape(-1)
+    gi.setflags(write=False)
+    gj.setflags(write=False)
+    return gi, gj
+
+
+def _tree_candidates(
+    mo: np.ndarray, mn: np.ndarray, own: np.ndarray, intr: np.ndarray, copy: np.ndarray, r: float, ordered: bool
+) -> tuple[np.ndarray, np.ndarray]:
+    """Candidate pairs within 2D distance ``r`` (inclusive) of one copy, by a k-d tree.
+
+    ``mo``/``mn``: (B N, 2) ownship / intruder points; ``own``/``intr``: flat slot indices of
+    the ownships / intruders; ``copy``: (B N,) copy of each slot. The copy is a third tree
+    coordinate ``b L`` with ``L > r``, so no pair of two copies is ever within ``r``.
+    """
+    L = 2.0 * r + 1.0
+    ext = lambda m, s: np.column_stack([m[s], copy[s] * L])  # noqa: E731
+    if not ordered:
+        i, j = _tree_pairs(ext(mo, own), r)
+        return own.take(i), own.take(j)
+    t_o = cKDTree(ext(mo, own), leafsize=16, compact_nodes=False, balanced_tree=False)
+    t_n = cKDTree(ext(mn, intr), leafsize=16, compact_nodes=False, balanced_tree=False)
+    sdm = t_o.sparse_distance_matrix(t_n, r, output_type="ndarray")
+    gi = own.take(sdm["i"].astype(np.int64))
+    gj = intr.take(sdm["j"].astype(np.int64))
+    k = np.flatnonzero(gi != gj)
+    return gi.take(k), gj.take(k)
+
+
+def detect_batch(
+    pos: np.ndarray,
+    vel: np.ndarray | None,
+    sep_h: float | np.ndarray,
+    sep_v: float | np.ndarray,
+    lookahead: float | np.ndarray | None = None,
+    *,
+    active: np.ndarray | None = None,
+    ownship: np.ndarray | None = None,
+    intruder_pos: np.ndarray | None = None,
+    intruder_vel: np.ndarray | None = None,
+    ordered: bool | None = None,
+    dv2_floor: float | None = None,
+    dvs_floor: float | None = None,
+    method: str = "auto",
+) -> BatchConflictResult:
+    """State-based detection over B independent copies of N slots, BlueSky's ``detect(ownship,
+    intruder, rpz, hpz, dtlookahead)``.
+
+    Pairs are only ever formed within a copy, and each pair's result is bit-identical to
+    :func:`detect` on its copy alone (the same exact tests, :func:`_exact_tests`): nothing of
+    one copy moves another's numbers. Without intruder states, ownship mask or per-ownship
+    lookahead, the pairs are unordered (``i < j``, as :func:`detect`); otherwise (ownship i,
+    intruder j), every ``i != j``: the relative state is ``intruder_pos[j] - pos[i]``,
+    ``intruder_vel[j] - vel[i]`` (an ownship's true state against an intruder as broadcast)
+    and the pair's conflict test uses the ownship's lookahead. Candidates: every pair within a
+    copy for N <= ``DENSE_MAX_N`` (``method="auto"``), else a k-d tree over all copies at
+    once (the copy is a tree coordinate, the pruning radius that of :func:`detect`).
+    Vectorised: no Python loop over copies, aircraft or pairs.
+
+    Args:
+        pos: (B, N, 3) positions (length units).
+        vel: (B, N, 3) velocities (length / time), or None: loss of separation only (no
+            conflict arrays; ``lookahead`` unused).
+        sep_h, sep_v: zone radius and half-height, scalar or (B, N), > 0 (length units); a
+            pair uses the larger of its two aircraft's.
+        lookahead: scalar, (B,) one per copy or (B, N) one per ownship, finite and > 0 (time
+            units). Required with ``vel``.
+        active: optional (B, N) bool, the slots that take part (default all).
+        ownship: optional (B, N) bool, the active slots that are ownships (default every
+            active slot; the intruders are always every active slot). Implies ordered pairs.
+        intruder_pos, intruder_vel: optional (B, N, 3) intruder states as seen (e.g. the
+            surveillance picture); both or neither. Imply ordered pairs.
+        ordered: force ordered pairs (True), or require unordered ones (False: then none of
+            the ordered options may be given). Default: as the options imply.
+        dv2_floor, dvs_floor: as :func:`detect`. Default: :func:`detect`'s relative floors
+            per copy, from the copy's smallest active zone and its (largest ownship's)
+            lookahead.
+        method: "auto", "dense" or "tree" (identical results).
+
+    Returns:
+        A :class:`BatchConflictResult`.
+
+    Raises:
+        ValueError: malformed shapes, non-finite values, non-positive parameters, or
+            ``ordered=False`` with an option that needs ordered pairs.
+    """
+    p3 = _as_batch_points(pos, "pos")
+    b, n = p3.shape[:2]
+    shape = (b, n)
+    if method not in ("auto", "dense", "tree"):
+        raise ValueError(f"method must be 'auto', 'dense' or 'tree', got {method!r}")
+    if (intruder_pos is None) != (intruder_vel is None):
+        raise ValueError("intruder_pos and intruder_vel must be given together")
+    if intruder_pos is not None and vel is None:
+        raise ValueError("intruder_vel needs vel (intruder states are for conflict detection)")
+    look = None if lookahead is None else np.asarray(lookahead, dtype=np.float64)
+    per_own = look is not None and look.ndim == 2
+    implied = intruder_pos is not None or ownship is not None or per_own
+    if ordered is False and implied:
+        raise ValueError("ordered=False, but intruder states, an ownship mask or per-ownship lookaheads need ordered pairs")
+    ordered = bool(implied if ordered is None else ordered)
+    act = np.ones(b * n, dtype=bool) if active is None else _batch_mask(active, "active", shape)
+    own_m = act if ownship is None else act & _batch_mask(ownship, "ownship", shape)
+    sh = _batch_zone(sep_h, shape, "sep_h")
+    sv = _batch_zone(sep_v, shape, "sep_v")
+    copy = np.arange(b * n, dtype=np.int64) // max(n, 1)
+    p = np.ascontiguousarray(p3.reshape(-1, 3).T)
+    if vel is None:
+        v = None
+        pn, vn = p, None
+    else:
+        v = np.ascontiguousarray(_as_batch_points(vel, "vel", shape).reshape(-1, 3).T)
+        if intruder_pos is None:
+            pn, vn = p, v
+        else:
+            pn = np.ascontiguousarray(_as_batch_points(intruder_pos, "intruder_pos", shape).reshape(-1, 3).T)
+            vn = np.ascontiguousarray(_as_batch_points(intruder_vel, "intruder_vel", shape).reshape(-1, 3).T)
+
+    # lookahead per slot (ownship) and per copy (the largest of its active ownships)
+    if v is not None:
+        if look is None:
+            raise ValueError("lookahead is required with vel")
+        if look.shape not in ((), (b,), shape) or not (np.isfinite(look).all() and (look > 0).all()):
+            raise ValueError(f"lookahead must be finite and > 0, a scalar or of shape ({b},) or {shape}, got "
+                             f"{look.shape if look.ndim else float(look)!r}")
+        if per_own:
+            t_slot = look.reshape(-1)
+            t_copy = np.max(np.where(own_m, t_slot, -np.inf).reshape(shape), axis=1)
+            t_copy = np.where(np.isfinite(t_copy), t_copy, 1.0)
+        else:
+            t_copy = np.broadcast_to(look, (b,)).astype(np.float64)
+            t_slot = None
+        t_max = float(t_copy.max()) if b else 1.0
+
+    empty = BatchConflictResult(n, ordered, _EMPTY_PAIRS, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, 0)
+    if n < 2 or not act.any():
+        return empty
+
+    # ---- candidates: every pair within a copy, or a k-d tree with the copy as a coordinate ----
+    dense = method == "dense" or (method == "auto" and n <= DENSE_MAX_N)
+    if dense:
+        gi, gj = _copy_pair_index(b, n, ordered)
+        ok = np.flatnonzero(own_m.take(gi) & act.take(gj))
+        gi, gj = gi.take(ok), gj.take(ok)
+    else:
+        own_i, intr_i = np.flatnonzero(own_m), np.flatnonzero(act)
+        if v is None:  # LoS: d_h < R <= R_max
+            mo = np.ascontiguousarray(p[:2].T)
+            mn = mo if pn is p else np.ascontiguousarray(pn[:2].T)
+            r = _vmax(sh) * (1.0 + _RADIUS_SLACK) + 16.0 * _EPS * float(np.abs(mo).max())
+        else:  # the midpoint pruning of :func:`detect`, at each copy's lookahead
+            half = (0.5 * t_copy).take(copy)
+            mo = np.column_stack([p[0] + v[0] * half, p[1] + v[1] * half])
+            mn = mo if pn is p else np.column_stack([pn[0] + vn[0] * half, pn[1] + vn[1] * half])
+            vmax = float(np.sqrt(max((v[0] ** 2 + v[1] ** 2).max(), (vn[0] ** 2 + vn[1] ** 2).max())))
+            scale = max(float(np.abs(mo).max()), float(np.abs(mn).max()))
+            r = (_vmax(sh) + t_max * vmax) * (1.0 + _RADIUS_SLACK) + 16.0 * _EPS * scale
+        gi, gj = _tree_candidates(mo, mn, own_i, intr_i, copy, r, ordered)
+        order = np.argsort(gi * (b * n) + gj, kind="stable")
+        gi, gj = gi.take(order), gj.take(order)
+    n_cand = int(gi.shape[0])
+    if n_cand == 0:
+        return BatchConflictResult(n, ordered, _EMPTY_PAIRS, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, 0)
+
+    if v is None:  # loss of separation only: the exact LoS test of _exact_tests
+        d = pn[:, gj] - p[:, gi]
+        R = _pair_max2(sh, sh, gi, gj)
+        H = _pair_max2(sv, sv, gi, gj)
+        li = np.flatnonzero((_horizontal_distance(d[0], d[1]) < R) & (np.abs(d[2]) < H))
+        los, _ = _sorted_pairs(gi.take(li), gj.take(li), b * n, presorted=True)
+        return BatchConflictResult(n, ordered, los, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
+
+    # ---- floors and lookahead per pair (scalars where every copy shares one) ----
+    cp = copy.take(gi)
+    if dv2_floor is None or dvs_floor is None:
+        inf_sh = np.where(act, np.broadcast_to(sh, (b * n,)), np.inf).reshape(shape).min(axis=1)
+        inf_sv = np.where(act, np.broadcast_to(sv, (b * n,)), np.inf).reshape(shape).min(axis=1)
+    f2c = (_REL_FLOOR * inf_sh / t_copy) ** 2 if dv2_floor is None else np.full(b, float(dv2_floor))
+    fvc = _REL_FLOOR * inf_sv / t_copy if dvs_floor is None else np.full(b, float(dvs_floor))
+    live = np.isfinite(inf_sh) if dv2_floor is None else np.ones(b, bool)
+    if not (np.isfinite(f2c[live]).all() and (f2c[live] > 0.0).all()):
+        raise ValueError(f"dv2_floor must be finite and > 0, got {dv2_floor!r}")
+    if not (np.isfinite(fvc[live]).all() and (fvc[live] >= 0.0).all()):
+        raise ValueError(f"dvs_floor must be finite and >= 0, got {dvs_floor!r}")
+    uniform = lambda x: float(x[cp[0]]) if np.all(x.take(cp) == x[cp[0]]) else x.take(cp)  # noqa: E731
+    f2, fv = uniform(f2c), uniform(fvc)
+    T = uniform(t_copy) if t_slot is None else _uniform_slot(t_slot, gi)
+
+    i, j, li, ci, tcpa, dcpa2, t_in, t_out = _exact_tests(p, v, pn, vn, gi, gj, sh, sh, sv, sv, T, f2, fv)
+    # candidates and hence the survivors are sorted: no re-sort
+    los, _ = _sorted_pairs(i.take(li), j.take(li), b * n, presorted=True)
+    conf, _ = _sorted_pairs(i.take(ci), j.take(ci), b * n, presorted=True)
+    if ci.shape[0] == 0:
+        return BatchConflictResult(n, ordered, los, conf, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
+    return BatchConflictResult(
+        n=n,
+        ordered=ordered,
+        los_pairs=los,
+        conflict_pairs=conf,
+        tcpa=_ro(tcpa.take(ci)),
+        dcpa=_ro(np.sqrt(dcpa2.take(ci))),
+        t_in=_ro(t_in.take(ci)),
+        t_out=_ro(t_out.take(ci)),
+        n_candidates=n_cand,
+    )
+
+
+def _uniform_slot(t_slot: np.ndarray, gi: np.ndarray) -> float | np.ndarray:
+    """The ownships' lookaheads of the pairs: a float where they all share one."""
+    t = t_slot.take(gi)
+    return float(t[0]) if np.all(t == t[0]) else t
