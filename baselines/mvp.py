@@ -42,14 +42,13 @@ BlueSky's ``resumenav`` logic for when to stop (see the class docstring). It is 
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from nfair_env.conflicts import ConflictResult, detect
+from nfair_env.conflicts import ConflictResult, detect, detect_batch
 from nfair_env.dynamics import clip_controls, controls_to_actions, wrap_angle
 from nfair_env.sim.kernels import BOUNDARY_TOL, on_vertical_boundary
 from nfair_env.sim.state import ScenarioBatch, Traffic
@@ -497,77 +496,16 @@ class _Memory:
         self.trk, self.gs, self.vs, self.alt = (np.zeros(bn) for _ in range(4))
 
 
-def _offset_copies(p: np.ndarray, v: np.ndarray, cb: np.ndarray, b: int, sep_h: np.ndarray,
-                   look_b: np.ndarray) -> np.ndarray:
-    """Positions (M, 3) of points of B copies (copy ``cb``) moved apart on a grid for one detection.
-
-    The grid cell is >= 2 (extent + R + v_max T) + 1, so no pair across copies can be a
-    candidate (|d_h| > R + |dv| T for every such pair); copy 0 is not moved.
-    """
-    ext = float(np.max(np.abs(p[:, :2])))
-    vmax = float(np.sqrt(np.max(v[:, 0] ** 2 + v[:, 1] ** 2)))
-    cell = 2.0 * (ext + float(np.max(sep_h)) + vmax * float(np.max(look_b))) + 1.0
-    g = int(math.ceil(math.sqrt(b)))
-    out = p.copy()
-    out[:, 0] += (cb % g) * cell
-    out[:, 1] += (cb // g) * cell
-    return out
-
-
-#: Up to this many slots per copy, :meth:`MVPPolicy._detect` tests the pairs within each copy
-#: directly (``detect(candidates=...)``) instead of one spatial index over all copies.
-COPY_PAIRS_MAX_N = 32
-
-
-@functools.lru_cache(maxsize=16)
-def _all_copy_pairs(b: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(B N (N - 1) / 2,) global slot indices (b N + i, b N + j), i < j, of every pair within a copy (read-only)."""
-    ti, tj = np.triu_indices(n, 1)
-    base = (np.arange(b, dtype=np.int64) * n)[:, None]
-    gi, gj = (base + ti).reshape(-1), (base + tj).reshape(-1)
-    gi.setflags(write=False)
-    gj.setflags(write=False)
-    return gi, gj
-
-
-def _copy_pairs(active: np.ndarray, b: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """(i, j) pairs within each copy among the active slots, as indices into ``flatnonzero(active)``, sorted.
-
-    Args:
-        active: (B * N,) bool, slot b * N + k of copy b.
-    """
-    gi, gj = _all_copy_pairs(b, n)
-    ok = active[gi] & active[gj]
-    rank = np.cumsum(active) - 1  # position of a slot among the active ones
-    return rank[gi[ok]], rank[gj[ok]]
-
-
-def _sensed(outs: list, pos: np.ndarray, intruder_pos: np.ndarray, sens_b: np.ndarray, copy_of: np.ndarray,
-            empty: tuple) -> tuple:
-    """The detection passes' (gi, gj, tcpa, tLOS) joined, kept where the intruder (as seen:
-    ``intruder_pos``) is within the ownship copy's sensing range (3D)."""
-    if not outs:
-        return empty
-    gi, gj, tcpa, tlos = (np.concatenate(x) for x in zip(*outs)) if len(outs) > 1 else outs[0]
-    dd = intruder_pos[gj] - pos[gi]
-    dist3 = np.sqrt(np.einsum("ij,ij->i", dd, dd))
-    keep = np.flatnonzero(dist3 <= sens_b[copy_of[gi]])
-    return gi[keep], gj[keep], tcpa[keep], tlos[keep]
-
-
 class MVPPolicy:
     """BlueSky-equivalent MVP: direct to the goal, MVP while in conflict (batched).
 
     Every call (one BlueSky ASAS update per env step):
 
     1. **Detection**, decentralised: each copy's flying aircraft, pairs only within a copy
-       and only between aircraft within ``sensing_range`` (3D) of each other; the copies are
-       flattened into one :func:`~nfair_env.conflicts.detect` call (k-d tree above
-       ``DENSE_MAX_N``) with copy b's positions offset on a grid far enough apart that no
-       pair across copies can be a candidate (copy 0 is not moved). With at most
-       ``COPY_PAIRS_MAX_N`` slots per copy and one lookahead, the pairs within each copy are
-       the candidates instead (``detect(candidates=...)``: no index, no offsets, so copy b
-       gets bit for bit the controls it gets alone).
+       and only between aircraft within ``sensing_range`` (3D) of each other, all copies in
+       one :func:`~nfair_env.conflicts.detect_batch` call (every pair of a copy up to
+       ``DENSE_MAX_N`` slots, a k-d tree above), so copy b gets bit for bit the controls it
+       gets alone.
     2. **Resolution** (BlueSky ``MVP.resolve``, only in copies with a conflict pair): every
        aircraft of the copy gets the command ``v + dv`` (horizontal: track and speed, vertical
        speed kept; 3D: all three, with the target altitude ``z + v_z' t_V``); aircraft whose dv
@@ -692,16 +630,11 @@ class MVPPolicy:
             npos, nvel = pos, vel
         # ordered pairs (each seen from its ownship): under a picture, or per-aircraft lookaheads
         ordered = picture or look_own is not None
-        # 1. detection on the flying aircraft, copies offset apart
-        if ordered:
-            gi, gj, tcpa, tlos = self._detect_seen(pos, vel, npos, nvel, active, sep_h, sep_v, look_b, sens_b,
-                                                   copy_of, b, si)
-        else:
-            gi, gj, tcpa, tlos = self._detect(pos, vel, active, sep_h, sep_v, look_b, sens_b, copy_of, b, unit, si)
+        # 1. detection on the flying aircraft, pairs within each copy (ordered: seen from each ownship)
+        gi, gj, tcpa, tlos = self._detect(traffic, scenarios, active, npos if picture else None,
+                                          nvel if picture else None, look_b if look_own is None else look_own,
+                                          sens_b, copy_of, si)
         look_ac = look_b[copy_of] if look_own is None else look_own  # (B*N,) each ownship's lookahead
-        if look_own is not None and gi.shape[0]:  # detected at the copy's largest: keep the ownship's
-            k = np.flatnonzero(tlos < look_own[gi])
-            gi, gj, tcpa, tlos = gi[k], gj[k], tcpa[k], tlos[k]
         compat = opt.bluesky_compat
         if not compat and gi.shape[0]:  # level pairs on the vertical boundary are separated (#345)
             sv_p = np.maximum(sep_v[gi], sep_v[gj])
@@ -795,70 +728,27 @@ class MVPPolicy:
                 a[fresh] = 0.0
         return mem
 
-    def _detect(self, pos, vel, active, sep_h, sep_v, look_b, sens_b, copy_of, b, unit, si):
-        """Sensed conflict pairs (global slot indices gi < gj, same copy) with tcpa, tLOS."""
-        idx = np.flatnonzero(active)
-        empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
-        if idx.shape[0] < 2:
-            return empty
-        p = pos[idx]
-        v = vel[idx]
-        cb = copy_of[idx]
-        floors = dict(dv2_floor=1e-6, dvs_floor=1e-6) if si else {}
-        n = active.shape[0] // b
-        if b > 1 and n <= COPY_PAIRS_MAX_N and np.all(look_b == look_b[0]):
-            # few slots per copy: the pairs within each copy are the candidates (no index, no offsets)
-            det = detect(p, v, sep_h[idx], sep_v[idx], float(look_b[0]), candidates=_copy_pairs(active, b, n),
-                         **floors)
-            outs = [(idx[det.conflict_pairs[:, 0]], idx[det.conflict_pairs[:, 1]], det.tcpa, det.t_in)]
-            return _sensed(outs if det.n_conflicts else [], pos, pos, sens_b, copy_of, empty)
-        if b > 1:
-            p = _offset_copies(p, v, cb, b, sep_h, look_b)
-        outs = []
-        for look in np.unique(look_b):  # one pass in the usual case of a common lookahead
-            sel = np.flatnonzero(look_b[cb] == look) if look_b.shape[0] > 1 and not np.all(look_b == look) else None
-            ps, vs_, ids = (p, v, idx) if sel is None else (p[sel], v[sel], idx[sel])
-            if ids.shape[0] < 2:
-                continue
-            det = detect(ps, vs_, sep_h[ids], sep_v[ids], float(look), **floors)
-            if det.n_conflicts:
-                outs.append((ids[det.conflict_pairs[:, 0]], ids[det.conflict_pairs[:, 1]], det.tcpa, det.t_in))
-        return _sensed(outs, pos, pos, sens_b, copy_of, empty)
+    @staticmethod
+    def _detect(traffic, scenarios, active, npos, nvel, look, sens_b, copy_of, si):
+        """Sensed conflict pairs (flat slot indices gi, gj of one copy) with tcpa and tLOS.
 
-    def _detect_seen(self, pos, vel, npos, nvel, active, sep_h, sep_v, look_b, sens_b, copy_of, b, si):
-        """Conflict pairs as each ownship sees them: (own gi, intruder gj, tcpa, tLOS), ordered.
-
-        Pair (i, j) is the geometry of i's true state against j's broadcast one
-        (``npos[j] - pos[i]``, ``nvel[j] - vel[i]``). One :func:`~nfair_env.conflicts.detect`
-        call on the true and the broadcast points of every copy (copies offset apart as in
-        :meth:`_detect`); only (true i, broadcast j != i) pairs of one copy are kept.
+        One :func:`~nfair_env.conflicts.detect_batch` call on the flying aircraft: unordered
+        pairs (gi < gj) on the true states, or ordered (ownship gi, intruder gj) with a broadcast
+        picture (``npos``, ``nvel`` (B*N, 3): the ownship's true state against the intruder's
+        report) or per-aircraft lookaheads (``look`` (B*N,); else (B,)). Kept where the intruder
+        (as seen) is within the ownship copy's sensing range (3D).
         """
-        idx = np.flatnonzero(active)
-        empty = (np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros(0))
-        m = idx.shape[0]
-        if m < 2:
-            return empty
-        p = np.concatenate([pos[idx], npos[idx]])
-        v = np.concatenate([vel[idx], nvel[idx]])
-        cb = np.concatenate([copy_of[idx], copy_of[idx]])
-        ids = np.concatenate([idx, idx])
-        if b > 1:
-            p = _offset_copies(p, v, cb, b, sep_h, look_b)
+        b, n = traffic.pos.shape[:2]
         floors = dict(dv2_floor=1e-6, dvs_floor=1e-6) if si else {}
-        outs = []
-        for look in np.unique(look_b):  # one pass in the usual case of a common lookahead
-            sel = np.flatnonzero(look_b[cb] == look) if look_b.shape[0] > 1 and not np.all(look_b == look) else None
-            rows = np.arange(2 * m) if sel is None else sel
-            if rows.shape[0] < 2:
-                continue
-            sid = ids[rows]
-            det = detect(p[rows], v[rows], sep_h[sid], sep_v[sid], float(look), **floors)
-            if det.n_conflicts:
-                a, c = rows[det.conflict_pairs[:, 0]], rows[det.conflict_pairs[:, 1]]
-                # a < c; keep (true, broadcast) pairs of two different aircraft
-                ok = np.flatnonzero((a < m) & (c >= m) & (ids[a] != ids[c]))
-                outs.append((ids[a[ok]], ids[c[ok]], det.tcpa[ok], det.t_in[ok]))
-        return _sensed(outs, pos, npos, sens_b, copy_of, empty)
+        seen = {} if npos is None else dict(intruder_pos=npos.reshape(b, n, 3), intruder_vel=nvel.reshape(b, n, 3))
+        la = look if look.shape[0] == b else look.reshape(b, n)
+        det = detect_batch(traffic.pos, traffic.vel, scenarios.sep_h, scenarios.sep_v, la,
+                           active=active.reshape(b, n), **seen, **floors)
+        gi, gj = det.conflict_pairs[:, 0], det.conflict_pairs[:, 1]
+        pos = traffic.pos.reshape(b * n, 3)
+        dd = (pos if npos is None else npos)[gj] - pos[gi]
+        keep = np.flatnonzero(np.sqrt(np.einsum("ij,ij->i", dd, dd)) <= sens_b[copy_of[gi]])
+        return gi[keep], gj[keep], det.tcpa[keep], det.t_in[keep]
 
     def _update_commands(self, mem, upd, pos, vel, dv, tv, look, goal, gi, gj, d, vrel, rpz, hpz, T, ap_vs, td):
         """BlueSky ``MVP.resolve``'s commands for the aircraft of copies with a conflict.
