@@ -820,7 +820,9 @@ def detect_batch(
     per_own = look is not None and look.ndim == 2
     implied = intruder_pos is not None or ownship is not None or per_own
     if ordered is False and implied:
-        raise ValueError("ordered=False, but intruder states, an ownship mask or per-ownship lookaheads need ordered pairs")
+        raise ValueError(
+            "ordered=False, but intruder states, an ownship mask or per-ownship lookaheads need ordered pairs"
+        )
     ordered = bool(implied if ordered is None else ordered)
     act = np.ones(b * n, dtype=bool) if active is None else _batch_mask(active, "active", shape)
     own_m = act if ownship is None else act & _batch_mask(ownship, "ownship", shape)
@@ -872,6 +874,7 @@ def detect_batch(
             mn = mo if pn is p else np.ascontiguousarray(pn[:2].T)
             r = _vmax(sh) * (1.0 + _RADIUS_SLACK) + 16.0 * _EPS * float(np.abs(mo).max())
         else:  # the midpoint pruning of :func:`detect`, at each copy's lookahead
+            assert vn is not None  # given with vel
             half = (0.5 * t_copy).take(copy)
             mo = np.column_stack([p[0] + v[0] * half, p[1] + v[1] * half])
             mn = mo if pn is p else np.column_stack([pn[0] + vn[0] * half, pn[1] + vn[1] * half])

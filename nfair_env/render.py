@@ -48,11 +48,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from .sim.kernels import horizontal_distance, in_los, normalised_separation, pair_zone
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 
+from .conflicts import detect_batch
 from .units import DEG, FL, FPM, KT, NM
 
 __all__ = [
@@ -68,8 +68,6 @@ _MAX_TRAIL_SEGMENTS = 20000
 _TRAIL_BANDS = 5
 #: Aircraft numbers are written next to the markers up to this many aircraft.
 _MAX_LABELS = 12
-#: Rows per chunk when checking loss of separation over a whole episode.
-_LOS_CHUNK_PAIRS = 2_000_000
 
 _GREY = (0.6, 0.6, 0.6, 0.5)
 _RED = (0.85, 0.05, 0.05, 1.0)
@@ -139,7 +137,7 @@ def los_flags(pos: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray, active: np.
     """Loss of separation among the ``active`` aircraft.
 
     A pair is in LoS iff its horizontal distance < max(sep_h_i, sep_h_j) and
-    |dz| < max(sep_v_i, sep_v_j).
+    |dz| < max(sep_v_i, sep_v_j) (:func:`nfair_env.conflicts.detect_batch`'s LoS test).
 
     Returns:
         (N,) bool, aircraft in LoS with at least one other; and the number of LoS pairs.
@@ -147,23 +145,26 @@ def los_flags(pos: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray, active: np.
     pos = np.asarray(pos, dtype=float)
     n = pos.shape[0]
     flags = np.zeros(n, bool)
-    act = np.flatnonzero(active)
-    if act.size < 2:
+    act = np.asarray(active, bool).reshape(n)
+    if np.count_nonzero(act) < 2:
         return flags, 0
-    p, sh, sv = pos[act], np.asarray(sep_h)[act], np.asarray(sep_v)[act]
-    m = act.size
-    rows = max(1, _LOS_CHUNK_PAIRS // m)
-    pairs = 0
-    for a in range(0, m, rows):  # bounded: ceil(m / rows) chunks
-        b = min(m, a + rows)
-        d = p[None, :, :] - p[a:b, None, :]
-        zone_h, zone_v = pair_zone(sh[a:b, None], sh[None, :]), pair_zone(sv[a:b, None], sv[None, :])
-        los = in_los(normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], zone_h, zone_v))
-        los &= np.arange(a, b)[:, None] < np.arange(m)[None, :]  # i < j, each pair once
-        pairs += int(np.count_nonzero(los))
-        flags[act[a:b]] |= los.any(axis=1)
-        flags[act] |= los.any(axis=0)
-    return flags, pairs
+    pairs = _los_pairs(pos[None], sep_h, sep_v, act[None])
+    flags[pairs.ravel()] = True
+    return flags, int(pairs.shape[0])
+
+
+def _los_pairs(pos: np.ndarray, sep_h: np.ndarray, sep_v: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """(K, 2) flat slot indices (t N + i, t N + j) of the pairs in LoS of (T, N) snapshots.
+
+    ``pos`` (T, N, 3), ``sep_h``/``sep_v`` (N,) or (T, N), ``active`` (T, N) bool; inactive
+    slots take no part (their positions and zones may be anything). One batched call
+    (:func:`~nfair_env.conflicts.detect_batch`, k-d tree over the snapshots): memory grows with
+    the pairs near each other, not with N^2 T.
+    """
+    shape = active.shape
+    zone = lambda z: np.where(active, np.broadcast_to(np.asarray(z, dtype=float), shape), 1.0)  # noqa: E731
+    p = np.where(active[..., None], pos, 0.0)
+    return detect_batch(p, None, zone(sep_h), zone(sep_v), active=active, method="tree").los_pairs
 
 
 def _triangles(xy: np.ndarray, heading: np.ndarray, size: float) -> np.ndarray:
@@ -686,23 +687,10 @@ def _episode_los_points(pos: np.ndarray, active: np.ndarray, sep_h: np.ndarray, 
     tt, n = active.shape
     if n < 2:
         return np.zeros((0, 2), int)
-    iu, ju = np.triu_indices(n, 1)
-    shp = pair_zone(sep_h[iu], sep_h[ju])
-    svp = pair_zone(sep_v[iu], sep_v[ju])
-    rows = max(1, _LOS_CHUNK_PAIRS // iu.size)
-    hits = []
-    for a in range(0, tt, rows):  # bounded: ceil(T / rows) chunks
-        p = pos[a:a + rows]
-        act = active[a:a + rows]
-        d = p[:, ju] - p[:, iu]
-        los = in_los(normalised_separation(horizontal_distance(d[..., 0], d[..., 1]), d[..., 2], shp, svp))
-        los &= act[:, iu] & act[:, ju]
-        r, k = np.nonzero(los)
-        if r.size:
-            hits.append(np.stack([np.concatenate([r, r]) + a, np.concatenate([iu[k], ju[k]])], axis=-1))
-    if not hits:
+    pairs = _los_pairs(pos, sep_h, sep_v, active).ravel()
+    if pairs.size == 0:
         return np.zeros((0, 2), int)
-    pts = np.unique(np.concatenate(hits), axis=0)
+    pts = np.unique(np.stack([pairs // n, pairs % n], axis=-1), axis=0)
     if pts.shape[0] > max_points:
         pts = pts[np.linspace(0, pts.shape[0] - 1, max_points).astype(int)]
     return pts
