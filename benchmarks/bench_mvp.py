@@ -15,6 +15,7 @@ aircraft under resolution.
 
     python benchmarks/bench_mvp.py            # N = 5, 100, 1000 and 1024 x 5
     python benchmarks/bench_mvp.py --quick    # fewer repeats
+    python benchmarks/bench_mvp.py --grid     # MVPPolicy.controls at N = 20, 50, 200 and B = 1, 16
 """
 
 from __future__ import annotations
@@ -94,7 +95,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="fewer repeats")
     ap.add_argument("--warm", type=int, default=5, help="policy steps flown before timing")
     ap.add_argument("--method", default="horizontal", choices=["horizontal", "3d"])
+    ap.add_argument("--grid", action="store_true",
+                    help="only MVPPolicy.controls at N = 20, 50, 200 and B = 1, 16 (density 10)")
     args = ap.parse_args(argv)
+    if args.grid:
+        print(f"MVPPolicy.controls ({args.method}), random_atc (density 10) after {args.warm} policy steps, "
+              "median ms per call\n")
+        print("| N | B = 1 ms | B = 16 ms |")
+        print("|---|---|---|")
+        for n in (20, 50, 200):
+            ms = [bench(b, n, 10.0, (10 if args.quick else 40) if b * n <= 1000 else (5 if args.quick else 15),
+                        args.warm, args.method)["controls_ms"] for b in (1, 16)]
+            print(f"| {n} | {ms[0]:.3f} | {ms[1]:.3f} |")
+        return 0
     # (B, N, density in aircraft per 10,000 NM^2): random_atc's default 10, and 111 = 1000 aircraft
     # in 300 x 300 NM, the density of bench_conflicts.py and of the BlueSky detection timings of docs/design/peers.md
     rows = [(1, 5, 10.0), (1, 100, 10.0), (1, 1000, 10.0), (1, 1000, 111.0), (1024, 5, 10.0)]

@@ -138,8 +138,9 @@ def mvp_pair_dv(
     outside = (rpz < dist) & (dabs < dist)
     safe_dist = np.where(outside, dist, 1.0)
     with np.errstate(invalid="ignore"):
-        err = np.cos(np.arcsin(np.where(outside, rpz / safe_dist, 0.0))
-                     - np.arcsin(np.where(outside, dabs / safe_dist, 0.0)))
+        err = np.cos(
+            np.arcsin(np.where(outside, rpz / safe_dist, 0.0)) - np.arcsin(np.where(outside, dabs / safe_dist, 0.0))
+        )
     mag = np.where(outside, rpz / np.where(outside, err, 1.0) - dabs, i_h)
     scale = mag / (np.abs(_floor_time(tcpa, tfloor)) * dabs)
     out = np.empty((d.shape[0], 3))
@@ -271,8 +272,17 @@ def resolve(
     in_conf = np.zeros(n, dtype=bool)
     in_conf[pairs.ravel()] = True
     _ro(dv, new, pdv, ptv, tv, in_conf)
-    return MVPResolution(dv=dv, vel=new, conflict_pairs=pairs, pair_dv=pdv, pair_t_solve_v=ptv, t_solve_v=tv,
-                         in_conflict=in_conf, detection=det, method=method)
+    return MVPResolution(
+        dv=dv,
+        vel=new,
+        conflict_pairs=pairs,
+        pair_dv=pdv,
+        pair_t_solve_v=ptv,
+        t_solve_v=tv,
+        in_conflict=in_conf,
+        detection=det,
+        method=method,
+    )
 
 
 # ----------------------------------------------------------------------------------------
@@ -297,8 +307,16 @@ def split_level_pairs(pair_dv_z: np.ndarray, dz: np.ndarray, own: np.ndarray, in
     return s * np.abs(pair_dv_z)
 
 
-def asas_altitude(z: np.ndarray, vs: np.ndarray, t_solve_v: np.ndarray, dv_z: np.ndarray, sel_alt: np.ndarray,
-                  ap_vs: np.ndarray, lookahead: np.ndarray | float, bluesky_compat: bool = False) -> np.ndarray:
+def asas_altitude(
+    z: np.ndarray,
+    vs: np.ndarray,
+    t_solve_v: np.ndarray,
+    dv_z: np.ndarray,
+    sel_alt: np.ndarray,
+    ap_vs: np.ndarray,
+    lookahead: np.ndarray | float,
+    bluesky_compat: bool = False,
+) -> np.ndarray:
     """(K,) the 3D method's target altitude (BlueSky's ``asasalt``) before the ``swvsact`` hold.
 
     Default (the #660 fix): an aircraft with a vertical solution (``t_V`` finite and within
