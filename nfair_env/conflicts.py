@@ -55,6 +55,7 @@ __all__ = [
     "ConflictResult",
     "BatchConflictResult",
     "detect_batch",
+    "COPY_DENSE_MAX_N",
     "SeparationResult",
     "detect",
     "collisions",
@@ -711,6 +712,12 @@ def _batch_zone(value: object, shape: tuple[int, int], name: str) -> float | np.
     return _per_aircraft(arr.reshape(-1), arr.size, name)
 
 
+#: :func:`detect_batch` with ``method="auto"`` tests every pair within a copy up to this many
+#: slots per copy whatever B, and up to ``DENSE_MAX_N`` while B N (N - 1) / 2 stays within
+#: ``DENSE_MAX_N (DENSE_MAX_N - 1) / 2`` pairs; above, a k-d tree over all copies prunes them.
+COPY_DENSE_MAX_N = 32
+
+
 @lru_cache(maxsize=32)
 def _copy_pair_index(b: int, n: int, ordered: bool) -> tuple[np.ndarray, np.ndarray]:
     """Flat slot indices of every pair within a copy, lexicographically sorted (read-only):
@@ -775,9 +782,11 @@ def detect_batch(
     lookahead, the pairs are unordered (``i < j``, as :func:`detect`); otherwise (ownship i,
     intruder j), every ``i != j``: the relative state is ``intruder_pos[j] - pos[i]``,
     ``intruder_vel[j] - vel[i]`` (an ownship's true state against an intruder as broadcast)
-    and the pair's conflict test uses the ownship's lookahead. Candidates: every pair within a
-    copy for N <= ``DENSE_MAX_N`` (``method="auto"``), else a k-d tree over all copies at
-    once (the copy is a tree coordinate, the pruning radius that of :func:`detect`).
+    and the pair's conflict test uses the ownship's lookahead. Candidates (``method="auto"``):
+    every pair within a copy for N <= ``COPY_DENSE_MAX_N``, or for N <= ``DENSE_MAX_N`` while
+    the batch has at most as many pairs as one copy of ``DENSE_MAX_N``; else a k-d tree over
+    all copies at once (the copy is a tree coordinate, the pruning radius that of
+    :func:`detect`).
     Vectorised: no Python loop over copies, aircraft or pairs.
 
     Args:
@@ -862,7 +871,8 @@ def detect_batch(
         return empty
 
     # ---- candidates: every pair within a copy, or a k-d tree with the copy as a coordinate ----
-    dense = method == "dense" or (method == "auto" and n <= DENSE_MAX_N)
+    dense = method == "dense" or (method == "auto" and n <= DENSE_MAX_N
+                                  and (n <= COPY_DENSE_MAX_N or b * n * (n - 1) <= DENSE_MAX_N * (DENSE_MAX_N - 1)))
     if dense:
         gi, gj = _copy_pair_index(b, n, ordered)
         ok = np.flatnonzero(own_m.take(gi) & act.take(gj))
@@ -897,20 +907,22 @@ def detect_batch(
         return BatchConflictResult(n, ordered, los, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
 
     # ---- floors and lookahead per pair (scalars where every copy shares one) ----
-    cp = copy.take(gi)
-    if dv2_floor is None or dvs_floor is None:
-        inf_sh = np.where(act, np.broadcast_to(sh, (b * n,)), np.inf).reshape(shape).min(axis=1)
-        inf_sv = np.where(act, np.broadcast_to(sv, (b * n,)), np.inf).reshape(shape).min(axis=1)
-    f2c = (_REL_FLOOR * inf_sh / t_copy) ** 2 if dv2_floor is None else np.full(b, float(dv2_floor))
-    fvc = _REL_FLOOR * inf_sv / t_copy if dvs_floor is None else np.full(b, float(dvs_floor))
-    live = np.isfinite(inf_sh) if dv2_floor is None else np.ones(b, bool)
-    if not (np.isfinite(f2c[live]).all() and (f2c[live] > 0.0).all()):
+    cp = gi // n
+    per_copy = lambda x: float(x[0]) if np.all(x == x[0]) else x.take(cp)  # noqa: E731
+    T = per_copy(t_copy) if t_slot is None else _uniform_slot(t_slot, gi)
+    if dv2_floor is None or dvs_floor is None:  # detect's relative floors, per copy
+        zmin = lambda z: np.where(act, np.broadcast_to(z, (b * n,)), np.inf).reshape(shape).min(axis=1)  # noqa: E731
+        live = act.reshape(shape).any(axis=1)
+        f2c = (_REL_FLOOR * zmin(sh)[live] / t_copy[live]) ** 2
+        fvc = _REL_FLOOR * zmin(sv)[live] / t_copy[live]
+        rank = np.cumsum(live) - 1  # a copy's row among the live ones
+        per_live = lambda x: float(x[0]) if np.all(x == x[0]) else x.take(rank.take(cp))  # noqa: E731
+    f2 = per_live(f2c) if dv2_floor is None else float(dv2_floor)
+    fv = per_live(fvc) if dvs_floor is None else float(dvs_floor)
+    if not (np.isfinite(f2).all() and np.all(f2 > 0.0)):
         raise ValueError(f"dv2_floor must be finite and > 0, got {dv2_floor!r}")
-    if not (np.isfinite(fvc[live]).all() and (fvc[live] >= 0.0).all()):
+    if not (np.isfinite(fv).all() and np.all(fv >= 0.0)):
         raise ValueError(f"dvs_floor must be finite and >= 0, got {dvs_floor!r}")
-    uniform = lambda x: float(x[cp[0]]) if np.all(x.take(cp) == x[cp[0]]) else x.take(cp)  # noqa: E731
-    f2, fv = uniform(f2c), uniform(fvc)
-    T = uniform(t_copy) if t_slot is None else _uniform_slot(t_slot, gi)
 
     i, j, li, ci, tcpa, dcpa2, t_in, t_out = _exact_tests(p, v, pn, vn, gi, gj, sh, sh, sv, sv, T, f2, fv)
     # candidates and hence the survivors are sorted: no re-sort

@@ -160,9 +160,9 @@ class MVPPolicy:
 
     1. **Detection**, decentralised: each copy's flying aircraft, pairs only within a copy
        and only between aircraft within ``sensing_range`` (3D) of each other, all copies in
-       one :func:`~nfair_env.conflicts.detect_batch` call (every pair of a copy up to
-       ``DENSE_MAX_N`` slots, a k-d tree above), so copy b gets bit for bit the controls it
-       gets alone.
+       one :func:`~nfair_env.conflicts.detect_batch` call (every pair within a copy for few
+       slots, a k-d tree over all copies otherwise), so copy b gets bit for bit the controls
+       it gets alone.
     2. **Resolution** (BlueSky ``MVP.resolve``, only in copies with a conflict pair): every
        aircraft of the copy gets the command ``v + dv`` (horizontal: track and speed, vertical
        speed kept; 3D: all three, with the target altitude ``z + v_z' t_V``); aircraft whose dv
