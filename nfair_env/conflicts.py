@@ -891,9 +891,7 @@ def detect_batch(
             vmax = float(np.sqrt(max((v[0] ** 2 + v[1] ** 2).max(), (vn[0] ** 2 + vn[1] ** 2).max())))
             scale = max(float(np.abs(mo).max()), float(np.abs(mn).max()))
             r = (_vmax(sh) + t_max * vmax) * (1.0 + _RADIUS_SLACK) + 16.0 * _EPS * scale
-        gi, gj = _tree_candidates(mo, mn, own_i, intr_i, copy, r, ordered)
-        order = np.argsort(gi * (b * n) + gj, kind="stable")
-        gi, gj = gi.take(order), gj.take(order)
+        gi, gj = _tree_candidates(mo, mn, own_i, intr_i, copy, r, ordered)  # unsorted: sorted below
     n_cand = int(gi.shape[0])
     if n_cand == 0:
         return BatchConflictResult(n, ordered, _EMPTY_PAIRS, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, 0)
@@ -903,7 +901,7 @@ def detect_batch(
         R = _pair_max2(sh, sh, gi, gj)
         H = _pair_max2(sv, sv, gi, gj)
         li = np.flatnonzero((_horizontal_distance(d[0], d[1]) < R) & (np.abs(d[2]) < H))
-        los, _ = _sorted_pairs(gi.take(li), gj.take(li), b * n, presorted=True)
+        los, _ = _sorted_pairs(gi.take(li), gj.take(li), b * n, presorted=dense)
         return BatchConflictResult(n, ordered, los, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
 
     # ---- floors and lookahead per pair (scalars where every copy shares one) ----
@@ -925,9 +923,11 @@ def detect_batch(
         raise ValueError(f"dvs_floor must be finite and >= 0, got {dvs_floor!r}")
 
     i, j, li, ci, tcpa, dcpa2, t_in, t_out = _exact_tests(p, v, pn, vn, gi, gj, sh, sh, sv, sv, T, f2, fv)
-    # candidates and hence the survivors are sorted: no re-sort
-    los, _ = _sorted_pairs(i.take(li), j.take(li), b * n, presorted=True)
-    conf, _ = _sorted_pairs(i.take(ci), j.take(ci), b * n, presorted=True)
+    # dense candidates, hence the survivors, are sorted; the tree's are sorted here (few)
+    los, _ = _sorted_pairs(i.take(li), j.take(li), b * n, presorted=dense)
+    conf, order = _sorted_pairs(i.take(ci), j.take(ci), b * n, presorted=dense)
+    if order is not None:
+        ci = ci.take(order)
     if ci.shape[0] == 0:
         return BatchConflictResult(n, ordered, los, conf, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
     return BatchConflictResult(

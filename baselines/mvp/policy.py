@@ -288,9 +288,9 @@ class MVPPolicy:
         # ordered pairs (each seen from its ownship): under a picture, or per-aircraft lookaheads
         ordered = picture or look_own is not None
         # 1. detection on the flying aircraft, pairs within each copy (ordered: seen from each ownship)
-        gi, gj, tcpa, tlos = self._detect(traffic, scenarios, active, npos if picture else None,
+        gi, gj, tcpa, tlos = self._detect(pos, vel, scenarios, active, npos if picture else None,
                                           nvel if picture else None, look_b if look_own is None else look_own,
-                                          sens_b, copy_of, si)
+                                          sens_b, copy_of, si, b, n)
         look_ac = look_b[copy_of] if look_own is None else look_own  # (B*N,) each ownship's lookahead
         compat = opt.bluesky_compat
         if not compat and gi.shape[0]:  # level pairs on the vertical boundary are separated (#345)
@@ -386,7 +386,7 @@ class MVPPolicy:
         return mem
 
     @staticmethod
-    def _detect(traffic, scenarios, active, npos, nvel, look, sens_b, copy_of, si):
+    def _detect(pos, vel, scenarios, active, npos, nvel, look, sens_b, copy_of, si, b, n):
         """Sensed conflict pairs (flat slot indices gi, gj of one copy) with tcpa and tLOS.
 
         One :func:`~nfair_env.conflicts.detect_batch` call on the flying aircraft: unordered
@@ -395,15 +395,13 @@ class MVPPolicy:
         report) or per-aircraft lookaheads (``look`` (B*N,); else (B,)). Kept where the intruder
         (as seen) is within the ownship copy's sensing range (3D).
         """
-        b, n = traffic.pos.shape[:2]
         floor = 1e-6 if si else None  # BlueSky's absolute floors in SI, else detect's relative ones
         seen = npos is not None
-        det = detect_batch(traffic.pos, traffic.vel, scenarios.sep_h, scenarios.sep_v,
+        det = detect_batch(pos.reshape(b, n, 3), vel.reshape(b, n, 3), scenarios.sep_h, scenarios.sep_v,
                            look if look.shape[0] == b else look.reshape(b, n), active=active.reshape(b, n),
                            intruder_pos=npos.reshape(b, n, 3) if seen else None,
                            intruder_vel=nvel.reshape(b, n, 3) if seen else None, dv2_floor=floor, dvs_floor=floor)
         gi, gj = det.conflict_pairs[:, 0], det.conflict_pairs[:, 1]
-        pos = traffic.pos.reshape(b * n, 3)
         dd = (npos if seen else pos)[gj] - pos[gi]
         keep = np.flatnonzero(np.sqrt(np.einsum("ij,ij->i", dd, dd)) <= sens_b[copy_of[gi]])
         return gi[keep], gj[keep], det.tcpa[keep], det.t_in[keep]
