@@ -6,9 +6,10 @@
 >>> nf_ac = NFPolicy(NFOptions(law="aircraft"))       # the faithful law + the turn-to-descend rule
 """
 
-from .base import Policy, actions_dict
+from .adapter import act, policy_actions
+from .base import EnvView, ObservingPolicy, Policy
 from .direct import DirectPolicy
 from .nf import NFControls, NFFrame, NFOptions, NFParams, NFPolicy, Potential, nf_controls, potential
 
-__all__ = ["DirectPolicy", "NFControls", "NFFrame", "NFOptions", "NFParams", "NFPolicy", "Policy", "Potential",
-           "actions_dict", "nf_controls", "potential"]
+__all__ = ["DirectPolicy", "EnvView", "NFControls", "NFFrame", "NFOptions", "NFParams", "NFPolicy", "ObservingPolicy",
+           "Policy", "Potential", "act", "nf_controls", "policy_actions", "potential"]

@@ -7,17 +7,14 @@ up to the limited flight-path angle toward the goal altitude. It ignores all oth
 
 from __future__ import annotations
 
-from types import SimpleNamespace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from nfair_env.dynamics import clip_controls, controls_to_actions, wrap_angle
-from nfair_env.scenarios.base import Scenario
+from nfair_env.dynamics import clip_controls, wrap_angle
 from nfair_env.sim.state import ScenarioBatch, Traffic
-from nfair_env.state import TrafficState
 
-from .base import actions_dict, slot_limits
+from . import adapter
 
 if TYPE_CHECKING:  # pragma: no cover
     from .base import EnvView
@@ -30,12 +27,9 @@ class DirectPolicy:
     phi_d over the last ``align_radius`` of horizontal distance:
     ``ref = phi_d + min(1, d_h / align_radius) * wrap(bearing - phi_d)``.
     Turn rate: ``omega = clip(wrap(ref - phi) / T, +-omega_max)`` with T the time an action is
-    held, dt x substeps (dead-beat within the limit). Vertical speed:
+    held, ``scenarios.hold_time`` = dt x substeps (dead-beat within the limit). Vertical speed:
     ``w = clip((z_d - z) / T, tan(alpha_D) u, tan(alpha_C) u)``.
     Horizontal speed: u_d.
-
-    ``controls`` takes one env's (``TrafficState``, ``Scenario``) -> (N, 3) or a batch
-    (``Traffic``, ``ScenarioBatch``) -> (B, N, 3) (:func:`direct_guidance`, one call for all copies).
 
     Args:
         align_radius: horizontal distance (scenario length units) over which the reference
@@ -44,7 +38,7 @@ class DirectPolicy:
     """
 
     name = "direct"
-    #: ``controls`` takes a whole batch (``training.residual.is_batched``).
+    #: ``controls`` takes a whole batch (the evaluator runs all seeds as one batch).
     batched = True
 
     def __init__(self, align_radius: float | None = None) -> None:
@@ -52,48 +46,30 @@ class DirectPolicy:
             raise ValueError(f"align_radius must be None or a finite number > 0, got {align_radius!r}")
         self.align_radius = align_radius
 
-    def reset(self, env: "EnvView") -> None:
-        """Nothing to prepare (stateless)."""
+    def reset(self, env: "EnvView | None" = None) -> None:
+        """Nothing to forget (stateless)."""
 
-    def controls(self, traffic: Traffic | TrafficState, scenario: ScenarioBatch | Scenario,
-                 hold_time: float | None = None) -> np.ndarray:
-        """[u, w, omega] in the scenarios' units for all slots (zeros where inactive).
+    def controls(self, traffic: Traffic, scenarios: ScenarioBatch) -> np.ndarray:
+        """(B, N, 3) [u, w, omega] in the scenarios' units for all slots (zeros where inactive),
+        held for ``scenarios.hold_time`` (the dead-beat horizon, time units).
 
         Args:
-            traffic: a batched :class:`Traffic` (B, N), or one env's :class:`TrafficState` (N,).
-            scenario: the :class:`ScenarioBatch` of ``traffic``, or the env's :class:`Scenario`
-                (anything with ``limits``, ``dt``, ``target_radius`` and ``arrival_radius``).
-            hold_time: how long the controls are held (time units; the dead-beat horizon);
-                default ``scenario.hold_time`` (a batch: dt x substeps), else ``scenario.dt``.
-
-        Returns:
-            (B, N, 3) for a batch, (N, 3) for a single env.
+            traffic: the :class:`Traffic` of B copies.
+            scenarios: their :class:`ScenarioBatch` (``limits``, ``target_radius``,
+                ``arrival_radius``, ``hold_time``).
         """
         r_al = self.align_radius
-        if isinstance(traffic, Traffic):
-            if r_al is None:
-                r_al = np.maximum(scenario.target_radius, 2.0 * scenario.arrival_radius)[:, None]
-        elif r_al is None:
-            r_al = max(scenario.target_radius, 2.0 * scenario.arrival_radius)
+        if r_al is None:
+            r_al = np.maximum(scenarios.target_radius, 2.0 * scenarios.arrival_radius)[:, None]
         u, w, omega = direct_guidance(traffic.pos, traffic.heading, traffic.goal, traffic.goal_heading, r_al,
-                                      scenario.limits, getattr(scenario, "hold_time", scenario.dt) if hold_time is None
-                                      else hold_time)
+                                      scenarios.limits, scenarios.hold_time)
         out = np.stack([u, w, omega], axis=-1)
         out[~np.asarray(traffic.active, dtype=bool)] = 0.0
         return out
 
     def act(self, env: "EnvView") -> dict[str, np.ndarray]:
-        """``{agent: action}`` for the live agents."""
-        traffic = env.traffic
-        substeps = int(getattr(getattr(env, "config", None), "substeps", 1) or 1)
-        sc: Any = env.scenario
-        if sc.is_timed:  # flows: the scenario lists flights; the slots' limits are the env's live rows
-            sc = SimpleNamespace(limits=slot_limits(env), dt=sc.dt, target_radius=sc.target_radius,
-                                 arrival_radius=sc.arrival_radius)
-        c = self.controls(traffic, sc, sc.dt * substeps)
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], sc.limits)
-        actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
-        return actions_dict(env, actions)
+        """``{agent: action}`` for the live agents of one env (:func:`baselines.adapter.act`)."""
+        return adapter.act(self, env)
 
 
 #: Half-angle of the final-approach cone of ``direct_guidance(approach="line")``: tan(30 deg).

@@ -50,12 +50,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from nfair_env.conflicts import ConflictResult, detect
-from nfair_env.dynamics import clip_controls, controls_to_actions, wrap_angle
+from nfair_env.dynamics import clip_controls, wrap_angle
 from nfair_env.sim.kernels import BOUNDARY_TOL, on_vertical_boundary
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.units import SEP_H_ENROUTE_M
 
-from .base import actions_dict, slot_limits
+from . import adapter
 from .direct import direct_guidance
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -588,7 +588,7 @@ class MVPPolicy:
        the others fly :func:`~baselines.direct.direct_guidance`.
 
     **Surveillance.** Intruders are seen as broadcast: with a picture
-    (``traffic.picture_pos`` / ``picture_vel``, :mod:`nfair_env.surveillance`) every pair is
+    (``traffic.picture``, :mod:`nfair_env.surveillance`) every pair is
     judged from each ownship's side (its true state against the intruder's report: ordered
     pairs, each ownship applying its own share of the resolution, as BlueSky's per-ownship
     loop does); without one (perfect surveillance) both sides see the same geometry and
@@ -613,10 +613,6 @@ class MVPPolicy:
         self.name = name or ("mvp" if self.options.method == "horizontal" else "mvp-3d")
         self.stats = MVPStats()
         self._mem: _Memory | None = None
-        self._env_batch: ScenarioBatch | None = None
-        self._env_scenario = None
-        self._env_steps = 0
-        self._step_time: float | None = None
         #: (B, N, 3) the resolution velocity change ``dv`` of the last ``controls`` call
         #: (after ``dv_scale``; 0 for aircraft without a conflict pair), None before one.
         self.last_dv: np.ndarray | None = None
@@ -627,16 +623,15 @@ class MVPPolicy:
         self._mem = None
         self.stats = MVPStats()
 
-    def controls(self, traffic: Traffic, scenarios: ScenarioBatch, step_time: float | None = None,
-                 dv_scale: np.ndarray | None = None, lookahead: np.ndarray | None = None,
-                 three_d: np.ndarray | None = None) -> np.ndarray:
-        """(B, N, 3) physical controls [u, w, omega] (zeros where inactive).
+    def controls(self, traffic: Traffic, scenarios: ScenarioBatch, dv_scale: np.ndarray | None = None,
+                 lookahead: np.ndarray | None = None, three_d: np.ndarray | None = None) -> np.ndarray:
+        """(B, N, 3) physical controls [u, w, omega] (zeros where inactive), held for
+        ``scenarios.hold_time`` (dt x the simulator's substeps).
 
         Args:
-            traffic: the :class:`~nfair_env.sim.state.Traffic` of B copies.
-            scenarios: their :class:`~nfair_env.sim.state.ScenarioBatch`.
-            step_time: time the controls are held (time units); default ``scenarios.hold_time``
-                (dt x the simulator's substeps).
+            traffic: the :class:`~nfair_env.sim.state.Traffic` of B copies (one env: a batch
+                of one, ``env.traffic``).
+            scenarios: their :class:`~nfair_env.sim.state.ScenarioBatch` (``env.scenarios``).
             dv_scale: optional (B, N) finite factors >= 0 on each aircraft's resolution
                 velocity change ``dv`` (its share of the resolution: BlueSky gives each
                 aircraft of a pair the whole horizontal dv, so 0.5 on both resolves a pair
@@ -662,7 +657,7 @@ class MVPPolicy:
         opt = self.options
         b, n = traffic.pos.shape[:2]
         bn = b * n
-        T = float(getattr(scenarios, "hold_time", scenarios.dt) if step_time is None else step_time)
+        T = float(scenarios.hold_time)
         mem = self._memory(traffic, scenarios)
         pos = traffic.pos.reshape(bn, 3)
         vel = traffic.vel.reshape(bn, 3)
@@ -684,10 +679,10 @@ class MVPPolicy:
 
         # the intruders as broadcast (nfair_env.surveillance): with a picture, every pair is seen
         # from each ownship (its true state, the intruder's report): ordered pairs
-        picture = getattr(traffic, "picture_pos", None) is not None
+        picture = traffic.picture is not None
         if picture:
-            npos = traffic.picture_pos.reshape(bn, 3)
-            nvel = traffic.picture_vel.reshape(bn, 3)
+            npos = traffic.picture.pos.reshape(bn, 3)
+            nvel = traffic.picture.vel.reshape(bn, 3)
         else:
             npos, nvel = pos, vel
         # ordered pairs (each seen from its ownship): under a picture, or per-aircraft lookaheads
@@ -928,41 +923,13 @@ class MVPPolicy:
         return reso
 
     # ------------------------------------------------------------------ single env
-    def reset(self, env: "EnvView") -> None:
-        """Forget all memory; prepare the B = 1 batch of ``env``'s scenario."""
+    def reset(self, env: "EnvView | None" = None) -> None:
+        """Forget all memory and zero the stats (:meth:`reset_memory`; call it after ``env.reset``)."""
         self.reset_memory()
-        self._env_steps = 0
-        self._bind(env)
-
-    def _bind(self, env: "EnvView") -> None:
-        cfg = getattr(env, "config", None)
-        live = getattr(env, "slot_batch", None) if env.scenario.is_timed else None
-        # flows: the env's live slot rows (they change as flights enter; scenario_id tells when)
-        self._env_batch = live if live is not None else ScenarioBatch.from_scenarios(
-            [env.scenario], sensing_radius=getattr(cfg, "sensing_radius", None))
-        self._env_scenario = env.scenario
-        self._step_time = env.scenario.dt * int(getattr(cfg, "substeps", 1) or 1)
 
     def act(self, env: "EnvView") -> dict[str, np.ndarray]:
-        """``{agent: action}`` for the live agents of the single PettingZoo env (B = 1)."""
-        if self._env_scenario is not env.scenario:
-            self.reset(env)
-        ts = env.traffic
-        n = ts.pos.shape[0]
-        traffic = Traffic(
-            pos=ts.pos[None], heading=ts.heading[None], u=ts.u[None], w=ts.w[None], omega=ts.omega[None],
-            active=ts.active[None], goal=ts.goal[None], goal_heading=ts.goal_heading[None],
-            time=np.array([ts.time]), steps=np.array([self._env_steps]),
-            age=(np.asarray(ts.age)[None] if getattr(ts, "age", None) is not None  # per-slot ages (flows)
-                 else np.full((1, n), self._env_steps)),
-        )
-        if getattr(ts, "picture_pos", None) is not None:  # the broadcast picture (surveillance)
-            traffic.picture_pos, traffic.picture_vel = ts.picture_pos[None], ts.picture_vel[None]
-        c = self.controls(traffic, self._env_batch, self._step_time)[0]
-        self._env_steps += 1
-        actions = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], slot_limits(env))
-        actions[~np.asarray(ts.active, dtype=bool)] = 0.0
-        return actions_dict(env, actions)
+        """``{agent: action}`` for the live agents of one env (:func:`baselines.adapter.act`)."""
+        return adapter.act(self, env)
 
 
 def _per_aircraft_lookahead(lookahead: np.ndarray, active: np.ndarray, look_b: np.ndarray, b: int,

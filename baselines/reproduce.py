@@ -44,7 +44,7 @@ def run_paper5(law: str, max_steps: int = 10000):
     """Run ``paper5`` under the NF ``law``; returns (env, policy) after the episode."""
     import nfair_env
 
-    from .nf_controller import NFOptions, NFPolicy
+    from .nf import NFOptions, NFPolicy
 
     env = nfair_env.parallel_env(
         scenario="paper5", record_history=True, max_steps=max_steps,

@@ -2,8 +2,8 @@
 
 Random traffic in the normalised frame with a handful of neighbours each (about 4-5 within
 d_s), N = 5, 100, 1000. Prints a table: mean neighbours per aircraft, the potential alone,
-the control law core :func:`baselines.nf_controller.nf_controls`, and the full policy step
-:meth:`baselines.nf_controller.NFPolicy.controls` (frame conversion, limits), in ms per call,
+the control law core :func:`baselines.nf.nf_controls`, and the full policy step
+:meth:`baselines.nf.NFPolicy.controls` (frame conversion, limits), in ms per call,
 against the targets (0.3 ms at N = 5, 20 ms at N = 1000, for the core). A second table
 times the batched ``NFPolicy.controls(traffic, scenarios) -> (B, N, 3)`` (and DirectPolicy's)
 on B copies of random_atc at N = 5 (target: 10 ms per call at B = 1024).
@@ -24,10 +24,10 @@ import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from baselines.navigation_function import NFParams, neighbour_pairs, potential  # noqa: E402
-from baselines.nf_controller import NFOptions, NFPolicy, nf_controls  # noqa: E402
+from baselines.nf import NFOptions, NFParams, NFPolicy, nf_controls  # noqa: E402
+from baselines.nf.potential import neighbour_pairs, potential  # noqa: E402
 from nfair_env.scenarios.base import AircraftLimits, Scenario, Workspace  # noqa: E402
-from nfair_env.state import TrafficState  # noqa: E402
+from nfair_env.sim.state import ScenarioBatch, Traffic  # noqa: E402
 
 TARGETS_MS = {5: 0.3, 1000: 20.0}
 #: NF controls for a whole batch (issue 7): B = 1024 copies x N = 5 in <= 10 ms per call.
@@ -125,13 +125,16 @@ def bench(n: int, rng: np.random.Generator, quick: bool) -> dict:
         workspace=Workspace("sphere", (0, 0, 0), 1.0), dt=1.0, max_steps=10, target_radius=0.01,
         arrival_radius=0.01, arrival_heading_tol=0.2, sensing_radius=tr["ds"], units="normalised",
     )
-    traffic = TrafficState(
-        pos=tr["pos"], heading=tr["heading"], u=np.full(n, ud), w=np.zeros(n), omega=np.zeros(n),
-        active=np.ones(n, bool), goal=tr["goals"], goal_heading=tr["goal_heading"],
+    traffic = Traffic(  # one env: a batch of one
+        pos=tr["pos"][None], heading=tr["heading"][None], u=np.full((1, n), ud), w=np.zeros((1, n)),
+        omega=np.zeros((1, n)), active=np.ones((1, n), bool), goal=tr["goals"][None],
+        goal_heading=tr["goal_heading"][None], time=np.zeros(1), steps=np.zeros(1, np.int64),
+        age=np.ones((1, n), np.int64),
     )
+    sb = ScenarioBatch.from_scenarios([sc])
     pol = NFPolicy()
-    pol._setup(sc)
-    t_pol = _time(lambda: pol.controls(traffic, sc), reps)
+    pol.controls(traffic, sb)  # binds the batch (the frame) once
+    t_pol = _time(lambda: pol.controls(traffic, sb), reps)
     return dict(n=n, neighbours=nb, pot=t_pot, core=t_core, policy=t_pol, target=TARGETS_MS.get(n))
 
 

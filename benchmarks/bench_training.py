@@ -172,7 +172,7 @@ def main(argv=None) -> None:
     learn_ts = rollout * (2 if args.quick else 6)
 
     try:
-        import baselines.nf_controller  # noqa: F401
+        import baselines.nf  # noqa: F401
         have_nf = True
     except ImportError:
         have_nf = False

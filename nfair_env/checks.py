@@ -78,7 +78,7 @@ def check_spaces_and_limits(make_env: Callable, seed: int = 0, max_steps: int = 
         obs, _, _, _, _ = env.step(acts)
         st = env.traffic
         idx = [env.agent_index(a) for a in acts]
-        u, w, om = st.u[idx], st.w[idx], st.omega[idx]
+        u, w, om = st.u[0, idx], st.w[0, idx], st.omega[0, idx]
         # flows: the scenario lists flights; the slots' limits are the env's live rows (set as flights entered)
         sub = slot_lim.subset(np.asarray(idx)) if slot_lim is not None else lim.subset(np.asarray(idx))
         assert np.all(np.isfinite(st.pos)), f"non-finite positions at step {t}"

@@ -17,9 +17,9 @@ from .config import EnvConfig
 from .metrics import EpisodeMetrics
 from .scenarios import Scenario
 from .sim.batch import OUTCOME_NAMES, Simulator, StepOutput
+from .sim.state import ScenarioBatch, Traffic
 from .sim.kernels import DENSE_MAX_N  # noqa: F401  (re-exported: the dense/sparse threshold)
 from .global_state import global_state_from, state_space
-from .state import TrafficState
 from .validation import InputError, require_action_values
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -225,9 +225,16 @@ class NfairParallelEnv(ParallelEnv):
         return self._over
 
     @property
-    def slot_batch(self):
+    def scenarios(self) -> ScenarioBatch:
         """The live (B = 1) :class:`~nfair_env.sim.state.ScenarioBatch`: per-slot limits and zones
-        of the aircraft flying now (for flows they change as flights enter). Read it, do not write it."""
+        of the aircraft flying now (for flows they change as flights enter), and ``hold_time``.
+        With :attr:`traffic`, what any batched policy takes: ``policy.controls(env.traffic,
+        env.scenarios)``. Read it, do not write it."""
+        return self.sim.scenarios
+
+    @property
+    def slot_batch(self) -> ScenarioBatch:
+        """:attr:`scenarios` (its older name)."""
         return self.sim.scenarios
 
     # ------------------------------------------------------------------ state
@@ -243,16 +250,12 @@ class NfairParallelEnv(ParallelEnv):
         return self.sim.np_random[0]
 
     @property
-    def traffic(self) -> TrafficState:
-        """A read-only copy of the current traffic (positions, headings, controls, goals, active)."""
+    def traffic(self) -> Traffic:
+        """A read-only copy of the current traffic as a batch of one: the simulator's
+        :class:`~nfair_env.sim.state.Traffic` with B = 1 (``pos (1, N, 3)``, ``heading (1, N)``,
+        ..., ``time (1,)``, the surveillance ``picture`` or None), so any batched policy takes it."""
         self._require_reset()
-        t = self.sim.traffic
-        return TrafficState(
-            pos=t.pos[0], heading=t.heading[0], u=t.u[0], w=t.w[0], omega=t.omega[0], active=t.active[0],
-            goal=t.goal[0], goal_heading=t.goal_heading[0], time=float(t.time[0]),
-        ).with_picture(None if t.picture_pos is None else t.picture_pos[0],
-                       None if t.picture_vel is None else t.picture_vel[0]).with_age(
-            t.age[0] if self.timed else None).read_only()
+        return self.sim.traffic.read_only()
 
     @property
     def n_slots(self) -> int:
@@ -568,9 +571,10 @@ class NfairParallelEnv(ParallelEnv):
         """Predicted conflicts and LoS of the flying aircraft now (``conflicts.detect``), slot indices."""
         from .conflicts import detect
 
-        st, sc = self.traffic, self.scenario
-        act = np.flatnonzero(st.active)
-        res = detect(st.pos[act], st.vel[act], sc.sep_h[act], sc.sep_v[act], sc.lookahead)
+        self._require_reset()
+        st, sb = self.sim.traffic, self.sim.scenarios
+        act = np.flatnonzero(st.active[0])
+        res = detect(st.pos[0, act], st.vel[0, act], sb.sep_h[0, act], sb.sep_v[0, act], float(sb.lookahead[0]))
         return res, act
 
     # ------------------------------------------------------------------ rendering

@@ -329,11 +329,11 @@ class _FrameCache:
 
     def update(self, env: Any) -> None:
         sc, du = env.scenario, self.du
-        st = env.traffic
+        st = env.traffic  # a batch of one: row 0
         n = sc.n_slots
         zones = _slot_zones(env)
-        act = np.asarray(st.active, bool)
-        lpos = np.asarray(st.pos, dtype=float)
+        act = np.asarray(st.active[0], bool)
+        lpos = np.asarray(st.pos[0], dtype=float)
         xy = lpos[:, :2] / du.length
         xz = np.stack([lpos[:, 0] / du.length, lpos[:, 2] / du.alt], axis=-1)
         los, n_pairs = los_flags(lpos, zones[0], zones[1], act)
@@ -360,7 +360,7 @@ class _FrameCache:
 
         # aircraft markers
         size = self.marker
-        self.planes.set_verts(_triangles(xy, np.asarray(st.heading, float), size))
+        self.planes.set_verts(_triangles(xy, np.asarray(st.heading[0], float), size))
         self.planes.set_facecolor(col)
         pedge = np.zeros((n, 4))
         pedge[:, 3] = 0.8
@@ -375,9 +375,9 @@ class _FrameCache:
             t.set_color("0.5" if not act[i] else ("red" if los[i] else "black"))
 
         # goals and goal-heading arrows
-        g = np.asarray(st.goal, dtype=float)
+        g = np.asarray(st.goal[0], dtype=float)
         gxy = g[:, :2] / du.length
-        gh = np.asarray(st.goal_heading, dtype=float)
+        gh = np.asarray(st.goal_heading[0], dtype=float)
         tip = gxy + 1.6 * size * np.stack([np.cos(gh), np.sin(gh)], axis=-1)
         back = 0.45 * size * np.stack([np.cos(gh + 2.6), np.sin(gh + 2.6)], axis=-1)
         back2 = 0.45 * size * np.stack([np.cos(gh - 2.6), np.sin(gh - 2.6)], axis=-1)
@@ -405,7 +405,7 @@ class _FrameCache:
             self.side_trails.set_segments([])
 
         # title
-        parts = [f"{sc.name}   t = {st.time:.6g} {du.time_label}", f"flying {int(act.sum())}/{n}"]
+        parts = [f"{sc.name}   t = {st.time[0]:.6g} {du.time_label}", f"flying {int(act.sum())}/{n}"]
         mt = getattr(env, "_metrics", None)
         if mt is not None and hasattr(mt, "arrived") and hasattr(mt, "collided"):
             parts.append(f"arrived {int(np.count_nonzero(mt.arrived))}")

@@ -25,3 +25,15 @@ def advance(tr: Traffic, c: np.ndarray, dt: float) -> None:
     tr.time += dt
     tr.steps += 1
     tr.age += 1
+
+
+def one_traffic(pos, heading, u, w, omega, active, goal, goal_heading, age=None) -> Traffic:
+    """One env's traffic from per-aircraft arrays ((N, 3) or (N,)) as a batch of one, (1, N, ...).
+
+    ``age`` (N,) defaults to ones: no slot just appeared, so a policy's memory is kept between calls.
+    """
+    n = np.shape(heading)[0]
+    row = lambda a, dtype=np.float64: np.array(a, dtype=dtype)[None]  # noqa: E731
+    return Traffic(pos=row(pos), heading=row(heading), u=row(u), w=row(w), omega=row(omega),
+                   active=row(active, bool), goal=row(goal), goal_heading=row(goal_heading), time=np.zeros(1),
+                   steps=np.zeros(1, np.int64), age=np.ones((1, n), np.int64) if age is None else row(age, np.int64))

@@ -1,4 +1,4 @@
-"""Tests of the dipolar navigation function (baselines/navigation_function.py)."""
+"""Tests of the dipolar navigation function (baselines/nf/potential.py)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from baselines.navigation_function import (
-    NFParams,
+from baselines.nf.options import NFParams
+from baselines.nf.potential import (
     Potential,
     neighbour_pairs,
     potential,

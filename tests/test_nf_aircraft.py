@@ -10,7 +10,9 @@ import pytest
 from baselines.nf import NFOptions, NFParams, NFPolicy, nf_controls
 from nfair_env.dynamics import wrap_angle
 from nfair_env.scenarios.base import AircraftLimits, Scenario, Workspace
-from nfair_env.state import TrafficState
+from nfair_env.sim.state import ScenarioBatch, Traffic
+
+from batch_traffic import one_traffic
 
 OMEGA = math.radians(3.0)
 
@@ -27,40 +29,43 @@ def _scenario(n: int = 1, u_min: float = 180.0) -> Scenario:
     )
 
 
-def _traffic(sc: Scenario, heading: float) -> TrafficState:
+def _traffic(sc: Scenario, heading: float) -> Traffic:
+    """One env's traffic (a batch of one) at the scenario's start, every aircraft heading ``heading``."""
     n = sc.n_aircraft
-    return TrafficState(pos=sc.start_pos.copy(), heading=np.full(n, heading), u=np.full(n, 230.0), w=np.zeros(n),
-                        omega=np.zeros(n), active=np.ones(n, bool), goal=sc.goal_pos.copy(),
-                        goal_heading=sc.goal_heading.copy())
+    return one_traffic(pos=sc.start_pos.copy(), heading=np.full(n, heading), u=np.full(n, 230.0), w=np.zeros(n),
+                       omega=np.zeros(n), active=np.ones(n, bool), goal=sc.goal_pos.copy(),
+                       goal_heading=sc.goal_heading.copy())
 
 
 @pytest.mark.parametrize("heading, side", [(math.pi - 0.3, -1.0), (-math.pi + 0.3, 1.0), (2.0, -1.0)])
 def test_facing_away_turns_at_the_limit_towards_the_descent_direction(heading, side):
     # the goal lies ahead along +x; facing away, the faithful law asks for u < 0
     sc = _scenario()
+    sb = ScenarioBatch.from_scenarios([sc])
     tr = _traffic(sc, heading)
     faithful = NFPolicy()
-    cf = faithful.controls(tr, sc)
+    cf = faithful.controls(tr, sb)[0]
     assert faithful.stats.reverse_clipped == 1 and cf[0, 0] == pytest.approx(180.0)
     pol = NFPolicy(NFOptions(law="aircraft"))
-    c = pol.controls(tr, sc)
+    c = pol.controls(tr, sb)[0]
     assert pol.name == "nf_aircraft"
     assert c[0, 0] == pytest.approx(180.0)  # u_min
     assert c[0, 2] == pytest.approx(side * OMEGA)  # the turn-rate limit, the shorter way to -grad_h Phi
-    g = pol.last.grad[0]
+    g = pol.last.grad[0, 0]
     psi = math.atan2(-g[1], -g[0])
     assert np.sign(wrap_angle(np.array([psi - heading]))[0]) == side
     assert pol.stats.turn_to_descend == 1 and pol.stats.reverse_clipped == 0 and pol.stats.reversing == 1
-    assert bool(pol.last.turning[0])
+    assert bool(pol.last.turning[0, 0])
 
 
 def test_equals_the_faithful_law_where_it_flies_forward():
     sc = _scenario(n=2)
+    sb = ScenarioBatch.from_scenarios([sc])
     tr = _traffic(sc, 0.0)
-    tr.heading[1] = math.pi  # both head towards their goals
-    a = NFPolicy().controls(tr, sc)
+    tr.heading[0, 1] = math.pi  # both head towards their goals
+    a = NFPolicy().controls(tr, sb)
     pol = NFPolicy(NFOptions(law="aircraft"))
-    b = pol.controls(tr, sc)
+    b = pol.controls(tr, sb)
     np.testing.assert_array_equal(a, b)
     assert pol.stats.turn_to_descend == 0
 
@@ -75,7 +80,7 @@ def test_aircraft_that_can_reverse_fly_the_faithful_law():
         f.reset(env)
         a.reset(env)
         for _ in range(60):  # bounded
-            np.testing.assert_array_equal(f.controls(env.traffic, env.scenario), a.controls(env.traffic, env.scenario))
+            np.testing.assert_array_equal(f.controls(env.traffic, env.scenarios), a.controls(env.traffic, env.scenarios))
             env.step(f.act(env))
         assert a.stats.turn_to_descend == 0
 
@@ -124,7 +129,7 @@ def test_atc_preset_uses_its_own_sensing_radius():
     env2.reset(seed=20000)
     ref = NFPolicy(NFOptions(law="aircraft"))
     ref.reset(env2)
-    np.testing.assert_array_equal(pol.controls(env.traffic, env.scenario), ref.controls(env2.traffic, env2.scenario))
+    np.testing.assert_array_equal(pol.controls(env.traffic, env.scenarios), ref.controls(env2.traffic, env2.scenarios))
     assert nf_aircraft_atc().sensing_radius == ATC_PRESET_SENSING_RADIUS
     with pytest.raises(ValueError, match="sensing_radius"):
         NFPolicy(sensing_radius=-1.0)

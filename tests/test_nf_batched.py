@@ -2,8 +2,8 @@
 
 Tolerance: none. The batched law runs the same elementwise operations on every slot, and its
 per-copy reductions (the dense (B, N, N) blocks of the potential) run over the same N slots
-in the same order as the single-env call (which is the batched code with B = 1), so the
-controls are compared bit for bit.
+in the same order as the single-env call (the same code with B = 1: one env is a batch of
+one), so the controls are compared bit for bit.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from baselines.nf import NFFrame, NFOptions, NFPolicy
 from nfair_env.dynamics import step_dynamics
 from nfair_env.scenarios import make_scenario
 from nfair_env.sim.state import ScenarioBatch, Traffic
-from nfair_env.state import TrafficState
 
 B = 7
 SCENARIOS = [
@@ -44,10 +43,17 @@ def _traffic(scs) -> Traffic:
     )
 
 
-def _row(tr: Traffic, b: int) -> TrafficState:
-    return TrafficState(pos=tr.pos[b].copy(), heading=tr.heading[b].copy(), u=tr.u[b].copy(), w=tr.w[b].copy(),
-                        omega=tr.omega[b].copy(), active=tr.active[b].copy(), goal=tr.goal[b].copy(),
-                        goal_heading=tr.goal_heading[b].copy(), time=float(tr.time[b]))
+def _row(tr: Traffic, b: int) -> Traffic:
+    """Copy b as one env's traffic: a batch of one (a copy)."""
+    return tr.take(b).copy()
+
+
+_ONE: dict[int, tuple] = {}
+
+
+def _one(sc) -> ScenarioBatch:
+    """One env's (B = 1) ScenarioBatch of ``sc``, the same object for the same scenario (as an env's)."""
+    return _ONE.setdefault(id(sc), (sc, ScenarioBatch.from_scenarios([sc])))[1]
 
 
 def _advance(tr: Traffic, ctrl: np.ndarray, dt: float) -> None:
@@ -81,14 +87,14 @@ def test_batched_nf_equals_single_along_a_trajectory(name, kw, law):
         assert out.shape == (B, n, 3)
         assert np.all(out[~tr.active] == 0.0)
         for b in range(B):  # bounded: B copies
-            ref = singles[b].controls(_row(tr, b), scs[b])
+            ref = singles[b].controls(_row(tr, b), _one(scs[b]))[0]
             np.testing.assert_array_equal(out[b], ref, err_msg=f"copy {b} step {t}")
         _advance(tr, out, sb.dt * 10)
     # the statistics are the copies' sums
     assert batched.stats.agent_steps == sum(s.stats.agent_steps for s in singles)
     assert batched.stats.reversing == sum(s.stats.reversing for s in singles)
     np.testing.assert_array_equal(batched.stats.per_aircraft_reversing,
-                                  np.stack([s.stats.per_aircraft_reversing for s in singles]))
+                                  np.concatenate([s.stats.per_aircraft_reversing for s in singles]))
 
 
 def test_batched_nf_rebuilds_copies_whose_scenario_changed():
@@ -103,9 +109,9 @@ def test_batched_nf_rebuilds_copies_whose_scenario_changed():
     for f in ("pos", "heading", "u", "goal", "goal_heading", "age"):
         getattr(tr, f)[3] = getattr(tr3, f)[0]
     out = pol.controls(tr, sb)
-    np.testing.assert_array_equal(out[3], NFPolicy().controls(_row(tr, 3), new))
+    np.testing.assert_array_equal(out[3], NFPolicy().controls(_row(tr, 3), _one(new))[0])
     assert pol.frames.frames[3] == NFFrame.from_scenario(new) and pol.frames.L[3] == NFFrame.from_scenario(new).L
-    np.testing.assert_array_equal(out[0], NFPolicy().controls(_row(tr, 0), scs[0]))
+    np.testing.assert_array_equal(out[0], NFPolicy().controls(_row(tr, 0), _one(scs[0]))[0])
 
 
 def test_memory_cleared_where_age_is_zero():
@@ -135,7 +141,7 @@ def test_batched_direct_equals_single(name, kw):
     out = pol.controls(tr, sb)
     assert out.shape == (B, sb.n_aircraft, 3) and np.all(out[4, 1] == 0.0)
     for b in range(B):  # bounded
-        np.testing.assert_array_equal(out[b], pol.controls(_row(tr, b), scs[b]))
+        np.testing.assert_array_equal(out[b], pol.controls(_row(tr, b), _one(scs[b]))[0])
 
 
 def test_sparse_layout_batched_equals_single():
@@ -146,7 +152,7 @@ def test_sparse_layout_batched_equals_single():
     tr.active[1, 5] = False
     out = NFPolicy().controls(tr, sb)
     for b in range(3):  # bounded
-        np.testing.assert_array_equal(out[b], NFPolicy().controls(_row(tr, b), scs[b]))
+        np.testing.assert_array_equal(out[b], NFPolicy().controls(_row(tr, b), _one(scs[b]))[0])
 
 
 @pytest.mark.parametrize("name, kw", [("random_atc", {"n_aircraft": 5}), ("paper5", {}), ("head_on_atc", {})])
@@ -172,7 +178,7 @@ def test_batched_nf_on_the_vector_env_equals_single_envs(name, kw):
         tr, sb = venv.traffic, venv.scenarios
         out = batched.controls(tr, sb)
         for b in range(B):  # bounded
-            np.testing.assert_array_equal(out[b], singles[b].controls(envs[b].traffic, envs[b].scenario),
+            np.testing.assert_array_equal(out[b], singles[b].controls(envs[b].traffic, envs[b].scenarios)[0],
                                           err_msg=f"copy {b} step {t}")
             envs[b].step(singles[b].act(envs[b]))
         venv.step(controls_to_actions(out[..., 0], out[..., 1], out[..., 2], sb.limits) * tr.active[..., None])
@@ -187,7 +193,7 @@ def test_large_batch_equals_single():
     tr.active[::5, 3] = False
     out = NFPolicy(NFOptions(law="aircraft")).controls(tr, sb)
     for b in range(0, 64, 9):  # bounded: 8 of the copies
-        np.testing.assert_array_equal(out[b], NFPolicy(NFOptions(law="aircraft")).controls(_row(tr, b), scs[b]))
+        np.testing.assert_array_equal(out[b], NFPolicy(NFOptions(law="aircraft")).controls(_row(tr, b), _one(scs[b]))[0])
 
 
 @pytest.mark.parametrize("n_aircraft", [5, 20])  # dense (N <= 12) and sparse layouts

@@ -9,11 +9,12 @@ import pytest
 
 from baselines.base import Policy
 from baselines.direct import DirectPolicy
-from baselines.navigation_function import NFParams
-from baselines.nf_controller import FORWARD_OMEGA_MAX, NFFrame, NFOptions, NFPolicy, nf_controls
+from baselines.nf import FORWARD_OMEGA_MAX, NFFrame, NFOptions, NFParams, NFPolicy, nf_controls
+from baselines.nf.potential import neighbour_pairs
 from nfair_env.dynamics import actions_to_controls, step_dynamics, wrap_angle
 from nfair_env.scenarios.base import AircraftLimits, Scenario, Workspace
-from nfair_env.state import TrafficState
+from nfair_env.sim.state import ScenarioBatch
+from batch_traffic import one_traffic
 
 UD = 5e-4
 A_C = math.radians(15.0)
@@ -170,8 +171,6 @@ def test_decentralised_far_aircraft_change_nothing():
     for pairs_method in (None, "sparse"):
         kw = {}
         if pairs_method == "sparse":
-            from baselines.navigation_function import neighbour_pairs
-
             kw_pairs = lambda p: dict(pairs=neighbour_pairs(p, 0.3))  # noqa: E731
         else:
             kw_pairs = lambda p: kw  # noqa: E731
@@ -188,8 +187,6 @@ def test_decentralised_far_aircraft_change_nothing():
 
 
 def test_dense_and_sparse_paths_agree():
-    from baselines.navigation_function import neighbour_pairs
-
     rng = np.random.default_rng(2)
     pos = np.array([[0.0, 0.0, 0.0], [0.12, 0.05, 0.0], [-0.05, 0.15, 0.02], [0.2, -0.1, -0.05]])
     goals = rng.uniform(-0.5, 0.5, (4, 3))
@@ -296,14 +293,14 @@ def _run_env(policy, scenario="paper5", steps=60, **kw):
     for _ in range(steps):  # bounded
         if not env.agents:
             break
-        traffic = env.traffic
+        traffic, sb = env.traffic, env.scenarios
         actions = policy.act(env)
         assert set(actions) == set(env.agents)
         arr = np.stack([actions[a] for a in env.agents])
         assert arr.dtype == np.float32 and np.all(np.abs(arr) <= 1.0)
         # the env's action map reproduces the policy's (clipped) controls
         idx = [env.agent_index(a) for a in env.agents]
-        ctrl = policy.controls(traffic, env.scenario, **({"record": False} if isinstance(policy, NFPolicy) else {}))
+        ctrl = policy.controls(traffic, sb, **({"record": False} if isinstance(policy, NFPolicy) else {}))[0]
         u, w, om = actions_to_controls(arr, env.scenario.limits.subset(np.array(idx)))
         scale = env.scenario.limits.u_max[idx]
         np.testing.assert_allclose(u, ctrl[idx, 0], atol=1e-6 * scale.max())
@@ -331,33 +328,34 @@ def test_nf_policy_forward_on_aircraft_kinematics():
     env = _run_env(pol, scenario="head_on_atc", steps=30)
     assert pol.name == "nf_forward"
     assert pol.frame.kappa > 1 and pol.frame.L > 1e4
-    assert np.all(env.traffic.u[env.traffic.active] >= env.scenario.limits.u_min[env.traffic.active] - 1e-9)
+    tr = env.traffic
+    assert np.all(tr.u[tr.active] >= env.scenario.limits.u_min[tr.active[0]] - 1e-9)
 
 
 def test_faithful_policy_counts_clipped_reversing_with_u_min_positive():
     # an aircraft facing away from its goal: the faithful law asks for u < 0, u_min > 0 clips it
     sc = _si_scenario(n=1)
-    tr = TrafficState(
+    tr = one_traffic(
         pos=sc.start_pos.copy(), heading=np.array([math.pi]), u=np.array([230.0]), w=np.zeros(1),
         omega=np.zeros(1), active=np.ones(1, bool), goal=sc.goal_pos.copy(), goal_heading=sc.goal_heading.copy(),
     )
     pol = NFPolicy()
-    c = pol.controls(tr, sc)
+    c = pol.controls(tr, ScenarioBatch.from_scenarios([sc]))[0]
     assert pol.stats.reversing == 1 and pol.stats.reverse_clipped == 1
     assert c[0, 0] == pytest.approx(180.0)
 
 
 def test_inactive_slots_are_ignored():
     sc = _si_scenario(n=2)
-    tr = TrafficState(
+    tr = one_traffic(
         pos=np.array([[0.0, 0.0, 9000.0], [3000.0, 0.0, 9000.0]]), heading=np.zeros(2), u=np.full(2, 230.0),
         w=np.zeros(2), omega=np.zeros(2), active=np.array([True, False]), goal=sc.goal_pos.copy(),
         goal_heading=sc.goal_heading.copy(),
     )
     pol = NFPolicy(NFOptions(law="forward"))
-    c = pol.controls(tr, sc)
+    c = pol.controls(tr, ScenarioBatch.from_scenarios([sc]))[0]
     np.testing.assert_array_equal(c[1], 0.0)
-    assert not pol.last.collided.any()  # the inactive aircraft (inside the NF sphere) is not a neighbour
+    assert not pol.last.collided[tr.active].any()  # the inactive aircraft (inside the NF sphere) is not a neighbour
 
 
 def test_direct_policy_flies_to_goal():
@@ -367,25 +365,25 @@ def test_direct_policy_flies_to_goal():
     # a single aircraft in closed loop reaches its goal
     sc = env.scenario
     lim = sc.limits.subset(np.array([0]))
-    tr = TrafficState(
+    tr = one_traffic(
         pos=np.array([[-0.5, 0.2, -0.1]]), heading=np.array([2.0]), u=np.array([UD]), w=np.zeros(1),
         omega=np.zeros(1), active=np.ones(1, bool), goal=np.array([[0.3, -0.1, 0.05]]), goal_heading=np.array([0.3]),
     )
 
-    class _Sc:
+    class _Sc:  # the fields DirectPolicy reads of a (B = 1) ScenarioBatch
         limits = lim
-        dt = 1.0
-        target_radius = sc.target_radius
-        arrival_radius = sc.arrival_radius
+        hold_time = 1.0
+        target_radius = np.array([sc.target_radius])
+        arrival_radius = np.array([sc.arrival_radius])
 
     best = np.inf
     for _ in range(4000):  # bounded
-        c = pol.controls(tr, _Sc)
+        c = pol.controls(tr, _Sc)[0]
         alpha = np.arctan2(c[:, 1], np.abs(c[:, 0]))
         assert np.all(alpha <= A_C + 1e-12) and np.all(alpha >= A_D - 1e-12)
-        pos, hd = step_dynamics(tr.pos, tr.heading, c[:, 0], c[:, 1], c[:, 2], 1.0)
-        tr = TrafficState(pos=pos, heading=hd, u=c[:, 0], w=c[:, 1], omega=c[:, 2], active=tr.active, goal=tr.goal,
-                          goal_heading=tr.goal_heading)
+        pos, hd = step_dynamics(tr.pos[0], tr.heading[0], c[:, 0], c[:, 1], c[:, 2], 1.0)
+        tr = one_traffic(pos=pos, heading=hd, u=c[:, 0], w=c[:, 1], omega=c[:, 2], active=tr.active[0],
+                         goal=tr.goal[0], goal_heading=tr.goal_heading[0])
         best = min(best, float(np.linalg.norm(tr.pos - tr.goal)))
     assert best < sc.arrival_radius
 

@@ -268,7 +268,7 @@ def test_untrained_residual_equals_reference(tmp_path):
 @pytest.mark.parametrize("algo,residual,reference", [("ppo", False, STUB), ("sac", True, STUB), ("ppo", True, "nf")])
 def test_train_save_load_evaluate(tmp_path, algo, residual, reference):
     if reference == "nf":
-        pytest.importorskip("baselines.nf_controller")
+        pytest.importorskip("baselines.nf")
     kw = dict(algo_kwargs=TINY_PPO) if algo == "ppo" else dict(
         algo_kwargs=dict(batch_size=32, learning_starts=0, gradient_steps=1, buffer_size=2000))
     env_kwargs = {"substeps": 10, "max_steps": 20}
@@ -391,7 +391,7 @@ def test_cli_helpers(tmp_path, capsys):
 
 
 def test_nf_residual_hook_with_case2_filter():
-    nfc = pytest.importorskip("baselines.nf_controller")
+    nfc = pytest.importorskip("baselines.nf")
     hook = ResidualHook(nfc.NFPolicy, scale=0.3, safety_sep=1.5, safety_case2=True)
     venv = NfairVecEnv("circle_atc", n_envs=1, env_kwargs={"substeps": 10, "n_aircraft": 6, "max_steps": 30},
                        hook=hook, respawn=False, seed=0)

@@ -11,12 +11,15 @@ validation seeds atc5-val: d_s = 20 NM), "direct" (direct to goal, no avoidance)
 
 Two paths, one set of records (:func:`evaluate_seeds` picks):
 
-* **batched** (policies with ``batched = True`` and ``controls(traffic, scenarios) -> (B, N, 3)``):
-  all seeds of a scenario are the B copies of one :class:`nfair_env.sim.Simulator` with
-  ``autoreset_mode="disabled"``, copy b reset with seed s_b, stepped together until every
-  copy's episode is over (:func:`run_batch`);
-* **sequential** (everything else, e.g. learned models): one PettingZoo env, one episode per
-  seed (:func:`run_episode`).
+* **batched** (policies with ``batched = True``: the batched protocol of :mod:`baselines.base`,
+  whose copies do not interact): all seeds of a scenario are the B copies of one
+  :class:`nfair_env.sim.Simulator` with ``autoreset_mode="disabled"``, copy b reset with seed
+  s_b, stepped together until every copy's episode is over (:func:`run_batch`);
+* **sequential** (everything else, e.g. plain and residual learned models, whose network
+  would see a different batch): one PettingZoo env, one episode per seed (:func:`run_episode`).
+
+Both fly the policy through the one adapter, :mod:`baselines.adapter` (``policy.act(env)`` is
+:func:`baselines.adapter.act` on one env).
 
 Copy b of a batch is bit-identical to the single env seeded s_b, so both paths give the same
 per-episode metrics for the same policy (``tests/test_evaluate.py``). Per-episode
@@ -158,18 +161,12 @@ MODES = ("auto", "batched", "sequential")
 
 
 def is_batched(policy: Any) -> bool:
-    """True for policies with the batched interface (``batched = True``, ``controls(traffic, scenarios)``)."""
-    return bool(getattr(policy, "batched", False))
+    """True for policies the evaluator may run as one batch (``batched = True``: a
+    :class:`baselines.base.Policy` or :class:`~baselines.base.ObservingPolicy` whose copies'
+    results do not depend on the batch)."""
+    from baselines.base import ObservingPolicy, Policy
 
-
-def _takes_sim(policy: Any) -> bool:
-    """True if ``policy.controls`` takes ``sim=`` (the Simulator: a learned batched policy observes it)."""
-    import inspect
-
-    try:
-        return "sim" in inspect.signature(policy.controls).parameters
-    except (TypeError, ValueError):  # pragma: no cover - builtins
-        return False
+    return bool(getattr(policy, "batched", False)) and isinstance(policy, (Policy, ObservingPolicy))
 
 
 def run_batch(
@@ -185,10 +182,9 @@ def run_batch(
     The copies are reset with ``seed=[s_0, ..., s_{B-1}]`` (copy b draws exactly the
     scenario of ``parallel_env(...).reset(seed=s_b)``), with ``autoreset_mode="disabled"``
     so a finished copy stays finished, and stepped together until every copy's episode is
-    over. Actions: ``policy.controls(sim.traffic, sim.scenarios)`` (B, N, 3) physical
-    [u, w, omega] through :func:`nfair_env.dynamics.controls_to_actions` (zeros where
-    inactive); a policy whose ``controls`` takes ``sim`` gets ``sim=`` (the Simulator, for
-    its observations: a learned schedule). Metrics: ``sim.last_episode_metrics[b]``, taken on the step copy b ended.
+    over. Actions: :func:`baselines.adapter.policy_actions` of ``sim.traffic``,
+    ``sim.scenarios`` and ``sim.observe`` (zeros where inactive). Metrics:
+    ``sim.last_episode_metrics[b]``, taken on the step copy b ended.
 
     Args:
         policy: a batched policy (``batched = True``); use a fresh one per call (its
@@ -198,7 +194,7 @@ def run_batch(
         scenario_options: family options (e.g. ``n_aircraft``).
         env_kwargs: :class:`~nfair_env.config.EnvConfig` fields (and, as in
             ``nfair_env.parallel_env``, any further scenario options).
-        observer: optional ``observer(sim, policy)``, called after every ``policy.controls``
+        observer: optional ``observer(sim, policy)``, called after every decision of the policy
             (before the step; ``nfair replay`` reads the history and the policy's overlay).
 
     Returns:
@@ -210,33 +206,29 @@ def run_batch(
         ValueError: no seeds, or a policy without the batched interface.
     """
     import nfair_env
+    from baselines.adapter import policy_actions
     from nfair_env.config import EnvConfig
-    from nfair_env.dynamics import controls_to_actions
     from nfair_env.sim import Simulator
 
     seeds = [int(s) for s in seeds]
     if not seeds:
         raise ValueError("seeds must hold at least one seed")
-    if not is_batched(policy) or not callable(getattr(policy, "controls", None)):
+    if not is_batched(policy):
         raise ValueError(f"policy {getattr(policy, 'name', policy)!r} is not batched (needs batched = True "
-                         "and controls(traffic, scenarios))")
+                         "and controls(traffic, scenarios), or actions(traffic, scenarios, observe))")
     t0 = time.perf_counter()
     cfg_kw, opts = nfair_env.split_kwargs({**(env_kwargs or {}), **(scenario_options or {})})
     sim = Simulator(scenario, len(seeds), EnvConfig(**cfg_kw), opts, autoreset_mode="disabled")
     sim.reset(seed=seeds)
     sb = sim.scenarios
-    kw = {"sim": sim} if _takes_sim(policy) else {}  # a policy that observes (a learned schedule)
     done = np.zeros(sim.num_envs, bool)
     steps = 0
     for _ in range(int(sb.max_steps.max()) + 1):  # every episode is truncated by max_steps
         if done.all():
             break
-        tr = sim.traffic
-        c = policy.controls(tr, sb, **kw)  # every policy holds its controls for sb.hold_time (dt x substeps)
+        a = policy_actions(policy, sim.traffic, sb, sim.observe)  # held for sb.hold_time (dt x substeps)
         if observer is not None:
             observer(sim, policy)
-        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)
-        a[~tr.active] = 0.0
         done |= sim.step(a).episode_over
         steps += 1
     if not done.all():  # pragma: no cover - guarded by the simulator's truncation

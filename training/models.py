@@ -1,4 +1,4 @@
-"""Saving and loading trained SB3 models, and wrapping them as :class:`baselines.base.Policy`.
+"""Saving and loading trained SB3 models, and wrapping them as batched policies (:class:`baselines.base.ObservingPolicy`).
 
 A saved model is an SB3 zip plus a JSON sidecar with the same stem (``DIR/model.zip`` +
 ``DIR/model.json``, ``DIR/checkpoints/step_<n>.zip`` + ``step_<n>.json``). The sidecar holds
@@ -30,14 +30,14 @@ import warnings
 import zipfile
 import zlib
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from nfair_env.fileio import atomic_path, fsync_file, json_default, write_text_atomic
 from nfair_env.validation import InputError
 
-from .residual import compose_actions, make_reference_policy, override_mask, reference_actions
+from .residual import batch_reference_actions, compose_actions, make_reference_policy, safety_mask
 
 SIDECAR_FORMAT = 1
 #: Name of the metadata copy stored inside each model zip.
@@ -223,17 +223,25 @@ def make_env_from_meta(meta: dict[str, Any], **overrides: Any):
 
 
 class LearnedPolicy:
-    """An SB3 model as a :class:`baselines.base.Policy` (deterministic actions).
+    """An SB3 model as a batched :class:`baselines.base.ObservingPolicy` (deterministic actions).
 
-    ``act(env)`` observes all slots at once (``env.observe_slots()``), predicts the live
-    ones in one batch (``model.predict(obs (M, obs_dim), deterministic=True)``) and, for a
-    residual model, returns ``clip(a_ref + scale * residual, -1, 1)`` with the reference
-    policy's actions (and the optional safety filter), exactly as during training.
+    ``actions(traffic, scenarios, observe) -> (B, N, 3)`` float32: a new decision every
+    ``decision_every`` calls (held in between, as in training): the model predicts every flying
+    slot of every copy in one batch (``model.predict(obs (M, obs_dim), deterministic=True)``).
+    A residual model returns ``clip(a_ref + scale * residual, -1, 1)`` with the reference
+    policy's actions of every call (a batched policy: :func:`training.residual.batch_reference_actions`,
+    and the optional safety filter), exactly as during training; a schedule model flies its
+    base resolver (:class:`~training.schedule.BatchedScheduleController`). ``act(env)`` is
+    :func:`baselines.adapter.act` (one env: a batch of one).
+
+    ``batched`` (the evaluator runs all seeds as one batch) is True for a schedule model only: a
+    plain or residual network's output for one aircraft may differ in its last bits with the
+    number of rows predicted at once, so those fly one env per seed, as they were scored.
 
     Args:
         model: an SB3 PPO/SAC model. meta: its sidecar dict.
-        reference: reference policy for a residual model (default: built from
-            ``meta["reference"]``).
+        reference: reference policy for a residual model, a batched :class:`baselines.base.Policy`
+            (default: built from ``meta["reference"]``).
     """
 
     #: SHA-256 of the policy weights (set by :func:`load_policy`; None for a model made in memory)
@@ -251,24 +259,25 @@ class LearnedPolicy:
         self.schedule = meta.get("schedule")
         self.decision_every = int(meta.get("decision_every") or 1)
         self._controller = None
-        self._batched = None
+        #: the evaluator may run all seeds as one batch (a schedule; see the class docstring)
+        self.batched = self.schedule is not None
         if self.schedule is not None:
-            from .schedule import BatchedScheduleController, ScheduleController
+            from .schedule import BatchedScheduleController
 
-            self._controller = ScheduleController(model, self.schedule, self.decision_every)
-            self._batched = BatchedScheduleController(model, self.schedule, self.decision_every)
-            #: a schedule flies batched (``controls(traffic, scenarios, sim=)``): ``nfair evaluate``
-            #: runs all seeds as one simulator batch (flows included); ``act`` stays for one env
-            self.batched = True
+            self._controller = BatchedScheduleController(model, self.schedule, self.decision_every)
         self._t = 0
         self._held: np.ndarray | None = None
         if self.residual:
             self.reference = (reference if reference is not None
                               else make_reference_policy(meta.get("reference") or "auto"))
+            if not callable(getattr(self.reference, "controls", None)):
+                raise ValueError(f"the reference policy of a residual model must be batched (controls(traffic, "
+                                 f"scenarios)), got {getattr(self.reference, 'name', self.reference)!r}")
         kind = "residual-" if self.residual else (f"schedule-{self.schedule}-" if self.schedule else "")
         self.name = f"{kind}{meta.get('algo', 'sb3')}"
 
     def reset(self, env: Any) -> None:
+        """Check the env's observation size against the model's and start afresh (call it after ``env.reset``)."""
         want = int(np.prod(self.model.observation_space.shape))
         have = int(np.prod(env.observation_space(env.possible_agents[0]).shape))
         have += 3 if self.obs_includes_nf_action else 0
@@ -288,45 +297,64 @@ class LearnedPolicy:
 
     @property
     def stats(self) -> Any:
-        """A schedule's base-resolver counters on the batched path (None otherwise)."""
-        return None if self._batched is None else self._batched.stats
+        """A schedule's base-resolver counters (None otherwise)."""
+        return None if self._controller is None else self._controller.stats
 
-    def controls(self, traffic: Any, scenarios: Any, step_time: float | None = None, sim: Any = None) -> np.ndarray:
-        """(B, N, 3) physical controls of a schedule model over a simulator batch
-        (:class:`~training.schedule.BatchedScheduleController`; ``sim`` required)."""
-        if self._batched is None:
-            raise ValueError("only a schedule model flies batched (controls); use act(env)")
-        return self._batched.controls(traffic, scenarios, step_time=step_time, sim=sim)
+    def actions(self, traffic: Any, scenarios: Any, observe: Any) -> np.ndarray:
+        """(B, N, 3) float32 actions in [-1, 1] for every slot (zeros where inactive).
 
-    def act(self, env: Any) -> dict[str, np.ndarray]:
-        """Actions for the live agents. A new decision every ``decision_every`` calls (held in
-        between, as in training); a residual's reference and a schedule's resolver run every call."""
-        agents = list(env.agents)
-        if not agents:
-            return {}
-        live = np.array([env.agent_index(a) for a in agents])
+        Args:
+            traffic, scenarios: the batch's :class:`~nfair_env.sim.state.Traffic` and
+                :class:`~nfair_env.sim.state.ScenarioBatch`.
+            observe: ``() -> (B, N, obs_dim)`` the env's observations of this state.
+        """
         if self._controller is not None:
-            act = self._controller.actions(env)[live].astype(np.float32)
-            return {a: act[m] for m, a in enumerate(agents)}
+            return self._controller.actions(traffic, scenarios, observe)
+        active = np.asarray(traffic.active, bool)
+        if self._held is not None and (self._held.shape[:2] != active.shape or np.all(np.asarray(traffic.steps) == 0)):
+            self._t, self._held = 0, None  # a new batch
         decide = self._t % self.decision_every == 0 or self._held is None
         self._t += 1
-        base = env.observe_slots()
-        obs = base
-        ref = None
+        ref = override = base = None
         if self.residual:
-            ref = reference_actions(self.reference, env)
-            override = override_mask(self.reference, env, base, self.safety_sep, self.safety_case2)
+            ref = batch_reference_actions(self.reference, _Batch(traffic, scenarios))
+            if self.safety_sep is not None or self.safety_case2:
+                base = observe()
+                b, n = active.shape
+                override = safety_mask(base.reshape(b * n, -1), self.safety_sep).reshape(b, n)
+                flags = getattr(getattr(self.reference, "last", None), "case2", None) if self.safety_case2 else None
+                if flags is not None and np.shape(flags) == (b, n):
+                    override |= np.asarray(flags, bool)
+        if decide:  # the flying slots' actions, held until the next decision
+            obs = observe() if base is None else base
             if self.obs_includes_nf_action:
-                obs = np.concatenate([base, ref.astype(np.float32)], axis=1)
-        if decide:  # the live slots' actions, held until the next decision
-            pred, _ = self.model.predict(obs[live], deterministic=True)
-            self._held = np.zeros((obs.shape[0], 3))
-            self._held[live] = np.clip(np.asarray(pred, dtype=np.float64).reshape(len(live), 3), -1.0, 1.0)
-        act = self._held[live]
+                obs = np.concatenate([obs, ref.astype(np.float32)], axis=2)
+            self._held = np.zeros(active.shape + (3,))
+            if active.any():
+                pred, _ = self.model.predict(obs[active], deterministic=True)
+                self._held[active] = np.clip(np.asarray(pred, dtype=np.float64).reshape(-1, 3), -1.0, 1.0)
+        out = np.zeros(active.shape + (3,), np.float32)
+        act = self._held[active]
         if self.residual:
-            act = compose_actions(ref[live], act, self.scale, None if override is None else override[live])
-        act = act.astype(np.float32)
-        return {a: act[m] for m, a in enumerate(agents)}
+            act = compose_actions(ref[active], act, self.scale, None if override is None else override[active])
+        out[active] = act
+        return out
+
+    def act(self, env: Any) -> dict[str, np.ndarray]:
+        """``{agent: action}`` for the live agents of one env (:func:`baselines.adapter.act`; {} and no
+        decision when none is flying)."""
+        if not env.agents:
+            return {}
+        from baselines.adapter import act
+
+        return act(self, env)
+
+
+class _Batch(NamedTuple):
+    """What :func:`training.residual.batch_reference_actions` reads (in place of a Simulator)."""
+
+    traffic: Any
+    scenarios: Any
 
 
 def check_reference_spec(meta: dict[str, Any], trust_code: bool, where: str) -> None:

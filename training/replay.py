@@ -46,12 +46,9 @@ def policy_overlay(policy: Any, env: Any, active: np.ndarray) -> tuple[np.ndarra
         return dv[0, :, :2] * active[:, None], "MVP resolution dv", "velocity"
     grad = getattr(getattr(policy, "last", None), "grad", None)
     if isinstance(grad, np.ndarray):
-        if grad.shape == (1, n, 3):  # batched API: every slot
-            g, rows = -grad[0, :, :2], np.arange(n)
-        elif grad.ndim == 2 and grad.shape[0] == int(active.sum()):  # single env: the flying slots
-            g, rows = -grad[:, :2], np.flatnonzero(active)
-        else:
+        if grad.shape != (1, n, 3):  # every slot of the one copy
             return None
+        g, rows = -grad[0, :, :2], np.arange(n)
         out = np.zeros((n, 2))
         norm = np.hypot(g[:, 0], g[:, 1])
         ok = (norm > 0) & active[rows]
@@ -88,7 +85,7 @@ class _Recorder:
             self.label, self.kind = ov[1], ov[2]
 
     def act(self, env: Any):
-        active = np.asarray(env.traffic.active, dtype=bool).copy()
+        active = np.asarray(env.traffic.active[0], dtype=bool).copy()
         actions = self.policy.act(env)
         self.record(self.policy, env, active)
         return actions

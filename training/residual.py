@@ -87,7 +87,7 @@ def resolve_reference_spec(spec: str = "auto") -> str:
             return name
         except ImportError:
             continue
-    raise ImportError("no reference policy available: neither baselines.nf_controller.NFPolicy nor "
+    raise ImportError("no reference policy available: neither baselines.nf.NFPolicy nor "
                       "baselines.direct.DirectPolicy can be imported")
 
 

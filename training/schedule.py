@@ -27,9 +27,9 @@ Schedules (:data:`SCHEDULES`, by name):
 
 :class:`ScheduleHook` is the :class:`training.vec_env.SlotHook` that trains it (a Discrete(K)
 action per aircraft, held for ``decision_every`` simulator steps by
-:class:`~training.vec_env.NfairVecEnv`); :class:`ScheduleController` flies a trained model in a
-PettingZoo env (:class:`training.models.LearnedPolicy` uses it), computing the same
-observation and the same controls.
+:class:`~training.vec_env.NfairVecEnv`); :class:`BatchedScheduleController` flies a trained
+model (:class:`training.models.LearnedPolicy` uses it), computing the same observation and the
+same controls.
 
 Observation: the env's per-aircraft observation, then (``EXTRA_DIM`` = K + 7 entries)
 
@@ -48,16 +48,16 @@ so that "let the other one avoid" is not free, and a penalty per aircraft still 
 truncation (not on flows, whose horizon truncates the flights in the air through no fault of
 theirs).
 
-Flying a model: :class:`ScheduleController` in a PettingZoo env (one copy, the sequential
-path), :class:`BatchedScheduleController` over B copies of one Simulator (``batched = True``:
-``nfair evaluate`` runs it on the batched path, which is how flows are evaluated; its
-``controls`` takes the simulator, ``sim=``, for the observations).
+Flying a model: :class:`BatchedScheduleController` over B copies (``batched = True``:
+``nfair evaluate`` runs it on the batched path, which is how flows are evaluated) or one
+PettingZoo env (a batch of one), through :mod:`baselines.adapter`; it reads the env's
+observations (``actions(traffic, scenarios, observe)``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 from gymnasium import spaces
@@ -140,7 +140,7 @@ def cpa_features(sim: Any) -> np.ndarray:
     tr, sb = sim.traffic, sim.scenarios
     pos, vel, act = tr.pos, tr.vel, np.asarray(tr.active, bool)
     # neighbours as broadcast (the surveillance picture; the truth under "perfect"), own state exact
-    npos, nvel = getattr(tr, "seen_pos", pos), getattr(tr, "seen_vel", vel)
+    npos, nvel = tr.seen_pos, tr.seen_vel
     b, n = act.shape
     out = np.ones((b, n, N_CPA_FEATURES))
     out[..., 6] = 0.0
@@ -306,52 +306,23 @@ class ScheduleHook(SlotHook):
         return r
 
 
-class ScheduleController:
-    """Flies a trained schedule model in a PettingZoo env (B = 1): a new choice per aircraft every
-    ``decision_every`` env steps (deterministic), the base resolver every step.
+class _Batch(NamedTuple):
+    """The (traffic, scenarios) pair that :class:`_ScheduleCore` reads (in place of a Simulator)."""
 
-    Args:
-        model: the SB3 model (Discrete(K) actions). schedule: its :data:`SCHEDULES` name.
-        decision_every: K.
-    """
-
-    def __init__(self, model: Any, schedule: str, decision_every: int) -> None:
-        self.model = model
-        self.core = _ScheduleCore(schedule)
-        self.decision_every = int(decision_every)
-        self._t = 0
-        self.choice_counts = np.zeros(self.core.k, np.int64)
-
-    def reset(self, env: Any) -> None:
-        self.core.bind(env.sim)
-        self._t = 0
-
-    def actions(self, env: Any) -> np.ndarray:
-        """(N, 3) env actions for the env's slots at its current state."""
-        sim = env.sim
-        fresh = np.asarray(sim.traffic.active, bool) & (np.asarray(sim.traffic.age) == 0)
-        if fresh.any():  # a new flight in a slot (flows) starts from the default choice, as in training
-            self.core.reset_slots(fresh)
-        if self._t % self.decision_every == 0:
-            obs = self.core.features(sim, sim.observe())[0]
-            live = np.flatnonzero(sim.traffic.active[0])
-            choice = self.core.choice.copy()
-            if live.size:
-                pred, _ = self.model.predict(obs[live], deterministic=True)
-                choice[0, live] = np.asarray(pred, np.int64).reshape(-1)
-                np.add.at(self.choice_counts, choice[0, live], 1)
-            self.core.choice = choice
-        self._t += 1
-        return self.core.controls(sim, self.core.choice)[0]
+    traffic: Any
+    scenarios: Any
 
 
 class BatchedScheduleController:
-    """Flies a trained schedule model over the B copies of one Simulator (``batched = True``).
+    """Flies a trained schedule model over B copies (``batched = True``; one env is a batch of one):
+    a :class:`baselines.base.ObservingPolicy`.
 
-    ``controls(traffic, scenarios, sim=sim)``: every ``decision_every`` calls a new choice for
-    each flying aircraft (deterministic, one ``predict`` over all of them), the base resolver
-    every call; a slot whose flight is new (``traffic.age == 0``: a flow's new flight, or a
-    reset) starts from the default choice, as in training (:meth:`ScheduleHook.on_respawn`).
+    ``actions(traffic, scenarios, observe)`` (or ``controls``, the resolver's physical controls):
+    every ``decision_every`` calls a new choice for each flying aircraft (deterministic, one
+    ``predict`` over all of them), the base resolver every call; a slot whose flight is new
+    (``traffic.age == 0``: a flow's new flight, or a reset) starts from the default choice, as
+    in training (:meth:`ScheduleHook.on_respawn`). A new batch (every copy at step 0, another
+    shape, or after :meth:`reset`) clears the resolver's memory and the held choices.
 
     Args:
         model: the SB3 model (Discrete(K) actions). schedule: its :data:`SCHEDULES` name.
@@ -376,16 +347,31 @@ class BatchedScheduleController:
         """The base resolver's counters (MVP: conflict pairs and resolution steps)."""
         return getattr(self.core.policy, "stats", None)
 
-    def controls(self, traffic: Any, scenarios: Any, step_time: float | None = None, sim: Any = None) -> np.ndarray:
+    def reset(self, env: Any = None) -> None:
+        """Start afresh at the next call (a new batch)."""
+        self._shape = None
+
+    def actions(self, traffic: Any, scenarios: Any, observe: Callable[[], np.ndarray]) -> np.ndarray:
+        """(B, N, 3) float32 env actions of :meth:`controls` (zeros where inactive)."""
+        from nfair_env.dynamics import controls_to_actions
+
+        c = self.controls(traffic, scenarios, observe)
+        a = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], scenarios.limits)
+        a[~np.asarray(traffic.active, bool)] = 0.0
+        return a
+
+    def controls(self, traffic: Any, scenarios: Any, observe: Callable[[], np.ndarray] | None = None) -> np.ndarray:
         """(B, N, 3) physical controls [u, w, omega] (zeros where inactive).
 
         Args:
-            traffic, scenarios: the simulator's (``sim.traffic``, ``sim.scenarios``).
-            step_time: unused (the base resolver holds for the scenario's hold time, as in training).
-            sim: the :class:`~nfair_env.sim.Simulator` (its observations); required.
+            traffic, scenarios: the batch's :class:`~nfair_env.sim.state.Traffic` and
+                :class:`~nfair_env.sim.state.ScenarioBatch` (the base resolver holds its
+                controls for ``scenarios.hold_time``, as in training).
+            observe: ``() -> (B, N, obs_dim)`` the env's observations of this state; required.
         """
-        if sim is None:
-            raise ValueError("BatchedScheduleController.controls needs sim= (the Simulator: its observations)")
+        if observe is None:
+            raise ValueError("BatchedScheduleController.controls needs observe= (the env's observations)")
+        sim = _Batch(traffic, scenarios)
         shape = tuple(np.asarray(traffic.active).shape)
         if self._shape != shape or np.all(np.asarray(traffic.steps) == 0):  # a new batch
             reset = getattr(self.core.policy, "reset_memory", None)
@@ -399,7 +385,7 @@ class BatchedScheduleController:
         if fresh.any():
             self.core.reset_slots(fresh)
         if self._t % self.decision_every == 0 and active.any():
-            obs = self.core.features(sim, sim.observe())
+            obs = self.core.features(sim, observe())
             pred, _ = self.model.predict(obs[active], deterministic=True)
             choice = self.core.choice.copy()
             choice[active] = np.asarray(pred, np.int64).reshape(-1)
@@ -410,5 +396,5 @@ class BatchedScheduleController:
 
 
 __all__ = ["MVP_PARAM_CHOICES", "SCHEDULES", "SCHEDULE_REWARD_WEIGHTS", "BatchedScheduleController",
-           "ScheduleController", "ScheduleHook", "ScheduleSpec",
+           "ScheduleHook", "ScheduleSpec",
            "cpa_features", "get_schedule"]

@@ -9,8 +9,6 @@ Modules (one concern each):
 * :mod:`~baselines.nf.law`: the control law (3)–(8) as stages (:func:`nf_controls`);
 * :mod:`~baselines.nf.frame`: the map into the normalised NF frame (:class:`NFFrame`);
 * :mod:`~baselines.nf.policy`: the policy (:class:`NFPolicy`) and its statistics (:class:`NFStats`).
-
-``baselines.nf_controller`` and ``baselines.navigation_function`` re-export these names.
 """
 
 from .frame import NFFrame

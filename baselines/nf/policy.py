@@ -12,12 +12,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from nfair_env.dynamics import clip_controls, controls_to_actions
+from nfair_env.dynamics import clip_controls
 from nfair_env.scenarios.base import Scenario
 from nfair_env.sim.state import ScenarioBatch, Traffic
-from nfair_env.state import TrafficState
 
-from ..base import actions_dict
+from .. import adapter
 from .frame import NFFrame, NFFrameBatch
 from .law import NFControls, nf_controls
 from .options import NFOptions, NFParams
@@ -28,10 +27,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
 @dataclass
 class NFStats:
-    """Counters of :class:`NFPolicy`: per episode for the single-env API (reset by ``reset``
-    and by a new scenario), since the batch was bound for the batched API (summed over copies).
+    """Counters of :class:`NFPolicy`, summed over the copies since the policy was bound to its
+    batch (its first ``controls`` call, or the first after ``reset``; one env: one episode).
 
-    Counts are agent-steps (one per active aircraft per ``act``/``controls`` call).
+    Counts are agent-steps (one per active aircraft per ``controls`` call).
 
     Attributes:
         steps: calls. agent_steps: active aircraft summed over calls.
@@ -43,8 +42,7 @@ class NFStats:
         collided: Phi_i = 1 (contact or outside the workspace ball) seen by the law.
         phi_rise: en-route agent-steps (farther than 2c from the goal) where Phi_i rose by
             more than ``phi_rise_tol`` since the previous call; phi_rise_max the largest rise.
-        per_aircraft_phi_rise, per_aircraft_reversing: int counts per slot, (N,) for the
-            single-env API, (B, N) for the batched one.
+        per_aircraft_phi_rise, per_aircraft_reversing: (B, N) int counts per slot.
     """
 
     steps: int = 0
@@ -79,40 +77,19 @@ class NFStats:
         return {k: getattr(self, k) / n for k in keys}
 
 
-def as_batch(traffic: TrafficState, age: np.ndarray | None = None) -> Traffic:
-    """One env's :class:`TrafficState` (N,) as a batched :class:`Traffic` (1, N) of views.
-
-    Args:
-        traffic: the state. age: (1, N) int64 slot ages (default: ones, i.e. no slot just
-            spawned: a policy's memory is then kept).
-    """
-    out = Traffic(
-        pos=traffic.pos[None], heading=traffic.heading[None], u=traffic.u[None], w=traffic.w[None],
-        omega=traffic.omega[None], active=np.asarray(traffic.active, dtype=bool)[None], goal=traffic.goal[None],
-        goal_heading=traffic.goal_heading[None], time=np.array([float(traffic.time)]), steps=np.zeros(1, np.int64),
-        age=np.ones((1, traffic.n), np.int64) if age is None else age,
-    )
-    if getattr(traffic, "picture_pos", None) is not None:  # the broadcast picture (surveillance)
-        out.picture_pos, out.picture_vel = traffic.picture_pos[None], traffic.picture_vel[None]
-    return out
-
-
 class NFPolicy:
     """The seed paper's decentralised dipolar-NF controller as a :class:`baselines.base.Policy`.
 
-    Two interfaces over one batched implementation:
-
-    * batched: ``controls(traffic: Traffic, scenarios: ScenarioBatch) -> (B, N, 3)`` for B
-      copies at once (the law runs once over all B x N slots; neighbours only within a copy);
-    * single env: ``controls(TrafficState (N,), Scenario) -> (N, 3)`` (wrapped as B = 1) and
-      ``act(env)``.
+    ``controls(traffic: Traffic, scenarios: ScenarioBatch) -> (B, N, 3)`` for B copies at once
+    (the law runs once over all B x N slots; neighbours only within a copy); one env is a batch
+    of one (``act(env)``: :func:`baselines.adapter.act`).
 
     Per-copy state (the frame and the scaled limits) is rebuilt for the copies whose
     ``scenarios.scenario_id`` changed; per-aircraft memory (the previous Phi_i of the
     Phi-rise counter) is cleared there and where ``traffic.age == 0``. Neighbour positions and
-    velocities are the broadcast ones: the surveillance picture ``traffic.picture_pos`` /
-    ``picture_vel`` when there is one (:mod:`nfair_env.surveillance`), else the truth
-    ``traffic.pos`` / ``traffic.vel`` (the controls applied over the last step); each aircraft
+    velocities are the broadcast ones: the surveillance picture ``traffic.picture`` when there
+    is one (:mod:`nfair_env.surveillance`), else the truth ``traffic.pos`` / ``traffic.vel``
+    (the controls applied over the last step); each aircraft
     uses its own true state. The law keeps no other memory.
 
     Args:
@@ -132,13 +109,12 @@ class NFPolicy:
 
     Attributes:
         stats: :class:`NFStats`.
-        last: the :class:`NFControls` of the last call (frame units): the active aircraft
-            only, in slot order, for the single-env API; all (B, N) slots for the batched one.
-        frame: the :class:`NFFrame` of copy 0 (the env's for the single-env API).
+        last: the :class:`NFControls` of the last recorded call (frame units), all (B, N) slots.
+        frame: the :class:`NFFrame` of copy 0.
         frames: the :class:`NFFrameBatch` in use.
     """
 
-    #: ``controls`` takes a whole batch (``training.residual.is_batched``).
+    #: ``controls`` takes a whole batch (the evaluator runs all seeds as one batch).
     batched = True
 
     def __init__(
@@ -158,7 +134,6 @@ class NFPolicy:
             raise ValueError(f"radius must be 'auto', 'collision' or 'separation', got {radius!r}")
         self.options = options if options is not None else NFOptions()
         self.base_params = params if params is not None else NFParams()
-        self.params = self.base_params
         self.radius_mode = radius
         self.use_scenario_sensing = use_scenario_sensing
         self.phi_rise_tol = float(phi_rise_tol)
@@ -167,11 +142,7 @@ class NFPolicy:
         self.frames: NFFrameBatch | None = None
         self._batch: ScenarioBatch | None = None  # the batch the per-copy arrays belong to
         self._sid: np.ndarray | None = None
-        self._scenario: Scenario | None = None  # single-env API: its scenario and 1-copy batch
-        self._single: ScenarioBatch | None = None
-        self._last: NFControls | None = None
-        self._last_act: np.ndarray | None = None
-        self._last_single = False
+        self.last: NFControls | None = None
 
     # -- per-copy setup ------------------------------------------------------------------
     def _bind(self, sb: ScenarioBatch) -> None:
@@ -233,61 +204,43 @@ class NFPolicy:
         if spawned.any():
             self._prev_phi[spawned] = np.nan
 
-    def _setup(self, scenario: Scenario, sensing_radius: float | None = None) -> None:
-        """Single-env API: bind a one-copy batch of ``scenario`` and clear the statistics."""
-        self._scenario = scenario
-        self._single = ScenarioBatch.from_scenarios([scenario], sensing_radius=sensing_radius)
-        self._bind(self._single)
-        self._sync(self._single, None)
-        self.stats = NFStats(per_aircraft_phi_rise=np.zeros(scenario.n_aircraft, np.int64),
-                             per_aircraft_reversing=np.zeros(scenario.n_aircraft, np.int64))
-        self.params = replace(self.base_params, workspace_radius=float(self._rw[0, 0]),
-                              sensing_radius=float(self._ds[0, 0]))
-
     @property
     def frame(self) -> NFFrame | None:
-        """The :class:`NFFrame` of copy 0 (the env's scenario for the single-env API)."""
+        """The :class:`NFFrame` of copy 0."""
         return None if self.frames is None else self.frames.frames[0]
 
-    def reset(self, env: "EnvView") -> None:
-        """Build the frame from ``env.scenario`` and clear the statistics.
+    @property
+    def params(self) -> NFParams:
+        """The :class:`NFParams` of copy 0 (its frame's workspace radius and its d_s), once bound."""
+        if self._batch is None:
+            return self.base_params
+        return replace(self.base_params, workspace_radius=float(self._rw[0, 0]), sensing_radius=float(self._ds[0, 0]))
 
-        The sensing radius is the env's (``env.config.sensing_radius`` if set, else the
-        scenario's), so the NF sees the neighbours the observations see.
-        """
-        cfg = getattr(env, "config", None)
-        self._setup(env.scenario, getattr(cfg, "sensing_radius", None))
+    def reset(self, env: "EnvView | None" = None) -> None:
+        """Forget the memory and the counters (call it after ``env.reset`` for per-episode
+        :attr:`stats`); with an env, bind its batch of one (``env.scenarios``) now."""
+        self._batch = None
+        self.stats = NFStats()
+        if env is not None:
+            self._sync(env.scenarios, None)
 
     # -- core ----------------------------------------------------------------------------
-    def controls(self, traffic: Traffic | TrafficState, scenarios: ScenarioBatch | Scenario,
-                 record: bool = True, sensing_radius: np.ndarray | None = None) -> np.ndarray:
-        """Controls for every slot, in the scenarios' units, clipped to the aircraft limits.
+    def controls(self, traffic: Traffic, scenarios: ScenarioBatch, record: bool = True,
+                 sensing_radius: np.ndarray | None = None) -> np.ndarray:
+        """(B, N, 3) [u, w, omega] for every slot, in the scenarios' units, clipped to the aircraft limits.
 
         Inactive slots are nobody's neighbour and get zeros. Neighbour velocities are the
-        broadcast ones, ``traffic.vel`` (the controls applied over the last step).
+        broadcast ones, ``traffic.seen_vel`` (the controls applied over the last step).
 
         Args:
-            traffic: a batched :class:`Traffic` (B, N), or one env's :class:`TrafficState` (N,).
-            scenarios: the :class:`ScenarioBatch` of ``traffic``, or the env's :class:`Scenario`.
+            traffic: the :class:`Traffic` of B copies (one env: a batch of one, ``env.traffic``).
+            scenarios: their :class:`ScenarioBatch` (``env.scenarios``).
             record: update :attr:`stats` and :attr:`last`.
-            sensing_radius: optional (B, N) (single env: (N,)) d_s per aircraft for this call,
-                in the scenarios' length units, > the protected-zone diameter r_i + r_j
-                (overrides the policy's and the scenario's; e.g. a learned schedule of d_s,
-                :mod:`training.schedule`). Each aircraft's Phi_i counts the neighbours within
-                its own d_s.
-
-        Returns:
-            (B, N, 3) [u, w, omega] for a batch; (N, 3) for a single env.
+            sensing_radius: optional (B, N) d_s per aircraft for this call, in the scenarios'
+                length units, > the protected-zone diameter r_i + r_j (overrides the policy's
+                and the scenario's; e.g. a learned schedule of d_s, :mod:`training.schedule`).
+                Each aircraft's Phi_i counts the neighbours within its own d_s.
         """
-        if isinstance(traffic, TrafficState):
-            if scenarios is not self._scenario:
-                self._setup(scenarios)
-            self._last_single = True
-            ds = None if sensing_radius is None else np.asarray(sensing_radius, dtype=np.float64)[None]
-            age = getattr(traffic, "age", None)  # per-slot ages where the state has them (flows)
-            tb = as_batch(traffic, None if age is None else np.asarray(age, dtype=np.int64)[None])
-            return self._controls(tb, self._single, record, ds)[0]
-        self._last_single = False
         return self._controls(traffic, scenarios, record, sensing_radius)
 
     def _controls(self, tr: Traffic, sb: ScenarioBatch, record: bool,
@@ -298,9 +251,9 @@ class NFPolicy:
         pos = fr.pos_to(tr.pos)
         goals = fr.pos_to(tr.goal)
         # neighbours as broadcast (nfair_env.surveillance): the picture when there is one
-        picture = getattr(tr, "picture_pos", None) is not None
-        vel = fr.vel_to(tr.picture_vel if picture else tr.vel)
-        nbr_pos = fr.pos_to(tr.picture_pos) if picture else None
+        pic = tr.picture
+        vel = fr.vel_to(tr.vel if pic is None else pic.vel)
+        nbr_pos = None if pic is None else fr.pos_to(pic.pos)
         ds = self._ds
         if sensing_radius is not None:
             ds = np.asarray(sensing_radius, dtype=np.float64)
@@ -334,8 +287,6 @@ class NFPolicy:
 
     def _record(self, res: NFControls, act, pos, goals, u, w, om, uc, wc, oc, lim) -> None:
         st = self.stats
-        single = self._last_single
-
         n_act = int(np.count_nonzero(act))
         every = n_act == act.size
 
@@ -356,7 +307,7 @@ class NFPolicy:
         st.collided += count(res.collided)
         if res.reversing.any():
             rev = res.reversing & act
-            st.per_aircraft_reversing += rev[0] if single else rev
+            st.per_aircraft_reversing += rev
         prev = self._prev_phi
         rise = res.phi - prev
         c = self._c if self.options.c is None else self.options.c
@@ -365,27 +316,14 @@ class NFPolicy:
         rose = np.isfinite(rise) & (rise > self.phi_rise_tol) & en_route & act
         if rose.any():
             st.phi_rise += int(np.count_nonzero(rose))
-            st.per_aircraft_phi_rise += rose[0] if single else rose
+            st.per_aircraft_phi_rise += rose
             st.phi_rise_max = max(st.phi_rise_max, float(rise[rose].max()))
         np.copyto(self._prev_phi, res.phi, where=act)
-        self._last = res
-        self._last_act = act
-
-    @property
-    def last(self) -> NFControls | None:
-        """The law's output of the last recorded call (see the class attributes)."""
-        if self._last is None or not self._last_single:
-            return self._last
-        return self._last.take(np.flatnonzero(self._last_act.reshape(-1)))
+        self.last = res
 
     def act(self, env: "EnvView") -> dict[str, np.ndarray]:
-        """``{agent: action}`` for the live agents (actions through the env's action map)."""
-        traffic = env.traffic
-        scenario = env.scenario
-        ctrl = self.controls(traffic, scenario)
-        actions = controls_to_actions(ctrl[:, 0], ctrl[:, 1], ctrl[:, 2], scenario.limits)
-        actions[~np.asarray(traffic.active, dtype=bool)] = 0.0
-        return actions_dict(env, actions)
+        """``{agent: action}`` for the live agents of one env (:func:`baselines.adapter.act`)."""
+        return adapter.act(self, env)
 
 
 #: The ATC preset's NF sensing radius, m (20 NM), chosen on the validation seeds atc5-val
@@ -403,4 +341,4 @@ def nf_aircraft_atc() -> NFPolicy:
     return pol
 
 
-__all__ = ["NFPolicy", "NFStats", "as_batch", "nf_aircraft_atc", "ATC_PRESET_SENSING_RADIUS"]
+__all__ = ["NFPolicy", "NFStats", "nf_aircraft_atc", "ATC_PRESET_SENSING_RADIUS"]

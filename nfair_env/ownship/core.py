@@ -25,7 +25,6 @@ autoreset, :meth:`Simulator.schedule_reset`).
 from __future__ import annotations
 
 import dataclasses
-import inspect
 from dataclasses import dataclass
 from typing import Any, Sequence
 
@@ -122,12 +121,6 @@ class OwnshipCore:
         self.obs_dim = self.sim.obs_dim
         self.autoreset = bool(autoreset)
         self.done = np.ones(self.num_envs, bool)  # the ownship's episode is over (or never started)
-        sb = self.sim.scenarios
-        hold = float(sb.dt) * self.sim.config.substeps
-        self._kw = {}
-        if self.sim.config.substeps != 1:
-            params = inspect.signature(self.policy.controls).parameters
-            self._kw = {"step_time": hold} if "step_time" in params else {}
 
     def reset(self, seed: int | Sequence[int] | None = None, copies: Sequence[int] | np.ndarray | None = None
               ) -> np.ndarray:
@@ -164,10 +157,8 @@ class OwnshipCore:
         if not self.traffic_sees_ownship:  # the ownship's slot hidden from the traffic policy
             act = tr.active.copy()
             act[:, own] = False
-            seen = dataclasses.replace(tr, active=act)
-            if tr.picture_pos is not None:
-                seen = seen.with_picture(tr.picture_pos, tr.picture_vel)
-        c = self.policy.controls(seen, sb, **self._kw)
+            seen = dataclasses.replace(tr, active=act)  # the picture too
+        c = self.policy.controls(seen, sb)  # held for sb.hold_time (dt x substeps)
         full = controls_to_actions(c[..., 0], c[..., 1], c[..., 2], sb.limits)  # type: ignore[arg-type]  # BatchLimits
         full[:, own] = a
         out = sim.step(full)

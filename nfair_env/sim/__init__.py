@@ -16,7 +16,7 @@ from typing import Any
 
 _EXPORTS = {
     "AUTORESET_MODES": ".batch", "OUTCOME_NAMES": ".batch", "Simulator": ".batch", "StepOutput": ".batch",
-    "BatchLimits": ".state", "ScenarioBatch": ".state", "Traffic": ".state", "CopyView": ".view",
+    "BatchLimits": ".state", "Picture": ".state", "ScenarioBatch": ".state", "Traffic": ".state", "CopyView": ".view",
 }
 
 __all__ = sorted(_EXPORTS)

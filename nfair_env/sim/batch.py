@@ -48,7 +48,7 @@ from ..validation import require_action_values
 from .flights import FlightLog
 from .rng import make_rng
 from .scratch import Scratch
-from .state import ScenarioBatch, Traffic
+from .state import Picture, ScenarioBatch, Traffic
 
 AUTORESET_MODES = ("next_step", "same_step", "disabled")
 
@@ -257,8 +257,7 @@ class Simulator:
                                  f"{template.name!r} uses {template.units!r} units: give a SurveillanceConfig "
                                  "in its units instead")
             self.picture = BroadcastPicture(surv, b, n, template.dt)
-            self.traffic.picture_pos = self.picture.seen_pos
-            self.traffic.picture_vel = self.picture.seen_vel
+            self.traffic.picture = Picture(self.picture.seen_pos, self.picture.seen_vel)
 
     # ------------------------------------------------------------------ properties
     @property

@@ -16,12 +16,30 @@ within one copy. All arrays are float64 unless stated.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from typing import Sequence
 
 import numpy as np
 
 from ..scenarios.base import AircraftLimits, Scenario
+
+
+@dataclass(frozen=True)
+class Picture:
+    """The broadcast picture of B copies: what every other aircraft knows of slot j
+    (:mod:`nfair_env.surveillance`). The simulator updates the arrays in place.
+
+    Attributes:
+        pos: (B, N, 3) broadcast positions (scenario length units).
+        vel: (B, N, 3) broadcast velocities (length/time).
+    """
+
+    pos: np.ndarray
+    vel: np.ndarray
+
+    def take(self, copies: np.ndarray) -> "Picture":
+        """The rows ``copies`` (an index array; views for a slice)."""
+        return Picture(self.pos[copies], self.vel[copies])
 
 
 @dataclass
@@ -40,11 +58,10 @@ class Traffic:
         steps: (B,) int64, env steps since the copy's reset.
         age: (B, N) int64, env steps since the slot's aircraft appeared (0 right after a
             reset or a respawn: a policy with memory clears it where ``age == 0``).
-        picture_pos, picture_vel: (B, N, 3) the broadcast picture (what every other aircraft
-            knows of slot j: :mod:`nfair_env.surveillance`), or None when the picture is the
-            truth (``perfect`` surveillance). Read them through :attr:`seen_pos` and
-            :attr:`seen_vel`. A policy uses the truth for its own aircraft and the picture for
-            its neighbours.
+        picture: the broadcast :class:`Picture` (what every other aircraft knows of slot j:
+            :mod:`nfair_env.surveillance`), or None when the picture is the truth
+            (``perfect`` surveillance). Read it through :attr:`seen_pos` and :attr:`seen_vel`.
+            A policy uses the truth for its own aircraft and the picture for its neighbours.
     """
 
     pos: np.ndarray
@@ -58,33 +75,26 @@ class Traffic:
     time: np.ndarray
     steps: np.ndarray
     age: np.ndarray
+    picture: Picture | None = None
 
-    # The broadcast picture: plain attributes, not dataclass fields (so that code iterating
-    # the fields sees the same record as before the picture existed); set them on an
-    # instance, or use :meth:`with_picture`.
-    picture_pos = None
-    picture_vel = None
-
-    def with_picture(self, picture_pos: np.ndarray | None, picture_vel: np.ndarray | None) -> "Traffic":
-        """A shallow copy (the same arrays) whose picture is ``picture_pos``, ``picture_vel`` (B, N, 3)."""
-        out = Traffic(**{f.name: getattr(self, f.name) for f in fields(self)})
-        out.picture_pos, out.picture_vel = picture_pos, picture_vel
-        return out
+    def with_picture(self, picture: Picture | None) -> "Traffic":
+        """A shallow copy (the same arrays) whose picture is ``picture``."""
+        return replace(self, picture=picture)
 
     @property
     def has_picture(self) -> bool:
         """True when neighbours are seen through a broadcast picture (not the truth)."""
-        return self.picture_pos is not None
+        return self.picture is not None
 
     @property
     def seen_pos(self) -> np.ndarray:
         """(B, N, 3) neighbour positions as broadcast: the picture, or ``pos`` under perfect surveillance."""
-        return self.pos if self.picture_pos is None else self.picture_pos
+        return self.pos if self.picture is None else self.picture.pos
 
     @property
     def seen_vel(self) -> np.ndarray:
         """(B, N, 3) neighbour velocities as broadcast: the picture, or :attr:`vel` under perfect surveillance."""
-        return self.vel if self.picture_vel is None else self.picture_vel
+        return self.vel if self.picture is None else self.picture.vel
 
     @property
     def n_envs(self) -> int:
@@ -103,18 +113,28 @@ class Traffic:
         out[..., 2] = self.w
         return out
 
-    def copy(self) -> "Traffic":
-        out = Traffic(**{f.name: np.array(getattr(self, f.name), copy=True) for f in fields(self)})
-        if self.picture_pos is not None:
-            out.picture_pos, out.picture_vel = self.picture_pos.copy(), self.picture_vel.copy()
-        return out
+    def _arrays(self) -> dict[str, np.ndarray]:
+        return {f.name: getattr(self, f.name) for f in fields(self) if f.name != "picture"}
 
-    def read_only(self) -> "Traffic":
-        """A copy whose arrays cannot be written."""
-        c = self.copy()
-        for a in [getattr(c, f.name) for f in fields(c)] + [c.picture_pos, c.picture_vel]:
-            if a is not None:
-                a.setflags(write=False)
+    def take(self, copies: int | slice | np.ndarray) -> "Traffic":
+        """The copies ``copies`` as a batch (an int gives a batch of one, (1, N, ...)); views
+        for an int or a slice (no copy), copies for an index array."""
+        if isinstance(copies, (int, np.integer)):
+            copies = slice(int(copies), int(copies) + 1)
+        pic = None if self.picture is None else self.picture.take(copies)
+        return Traffic(**{k: a[copies] for k, a in self._arrays().items()}, picture=pic)
+
+    def copy(self) -> "Traffic":
+        pic = None if self.picture is None else Picture(self.picture.pos.copy(), self.picture.vel.copy())
+        return Traffic(**{k: np.array(a, copy=True) for k, a in self._arrays().items()}, picture=pic)
+
+    def read_only(self, copy: bool = True) -> "Traffic":
+        """A record whose arrays cannot be written: a copy, or with ``copy=False`` read-only views
+        of these arrays (no copy: they change as the simulator steps)."""
+        c = self.copy() if copy else self.take(slice(None))
+        arrays = list(c._arrays().values()) + ([] if c.picture is None else [c.picture.pos, c.picture.vel])
+        for a in arrays:
+            a.setflags(write=False)
         return c
 
 

@@ -1,8 +1,9 @@
 """Read-only per-copy views of a :class:`~nfair_env.sim.batch.Simulator`.
 
-A :class:`CopyView` looks like the PettingZoo env to a policy (``traffic``, ``scenario``,
-``config``, ``agents``, ``agent_index``, ``n_slots``, ``observe_slots()``), so single-copy
-policies (``policy.act(view)``) run on copy b of a batch without a copy of the state.
+A :class:`CopyView` looks like the PettingZoo env to a single-env policy (``traffic`` as a
+batch of one, ``scenario``, ``config``, ``agents``, ``agent_index``, ``n_slots``,
+``observe_slots()``), so a user's ``policy.act(view)`` runs on copy b of a batch without a copy
+of the state. (Batched policies take the whole batch: :mod:`baselines.adapter`.)
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import numpy as np
 
 from ..metrics import EpisodeMetrics
 from ..scenarios import Scenario
-from ..state import TrafficState
+from .state import Traffic
 
 
 class CopyView:
@@ -43,18 +44,9 @@ class CopyView:
         return self.sim.n_aircraft
 
     @property
-    def traffic(self) -> TrafficState:
-        """Copy b's traffic as a read-only (N,) :class:`TrafficState` (views, no copy)."""
-        t, b = self.sim.traffic, self.b
-        st = TrafficState(pos=t.pos[b], heading=t.heading[b], u=t.u[b], w=t.w[b], omega=t.omega[b],
-                          active=t.active[b], goal=t.goal[b], goal_heading=t.goal_heading[b], time=float(t.time[b]))
-        st.with_picture(None if t.picture_pos is None else t.picture_pos[b],
-                        None if t.picture_vel is None else t.picture_vel[b])
-        for a in (st.pos, st.heading, st.u, st.w, st.omega, st.active, st.goal, st.goal_heading, st.picture_pos,
-                  st.picture_vel):
-            if a is not None:
-                a.setflags(write=False)
-        return st
+    def traffic(self) -> Traffic:
+        """Copy b's traffic as a read-only batch of one, (1, N, ...) (views, no copy)."""
+        return self.sim.traffic.take(self.b).read_only(copy=False)
 
     @property
     def agents(self) -> list[str]:
