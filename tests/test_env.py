@@ -140,9 +140,9 @@ def test_traffic_is_read_only_copy():
     env = nfair_env.parallel_env(scenario="paper5")
     env.reset(seed=0)
     tr = env.traffic
-    assert tr.pos.shape == (5, 3) and tr.vel.shape == (5, 3) and tr.active.all()
+    assert tr.pos.shape == (1, 5, 3) and tr.vel.shape == (1, 5, 3) and tr.active.all()  # a batch of one
     with pytest.raises(ValueError):
-        tr.pos[0, 0] = 1.0
+        tr.pos[0, 0, 0] = 1.0
 
 
 def test_substeps_equal_repeated_single_steps():
@@ -236,7 +236,7 @@ def test_limits_hold_for_thousands_of_random_steps(name):
         idx = np.array([env.agent_index(a) for a in acts])
         env.step(acts)
         st = env.traffic
-        u, w, om = st.u[idx], st.w[idx], st.omega[idx]
+        u, w, om = st.u[0, idx], st.w[0, idx], st.omega[0, idx]
         assert np.all(np.isfinite(st.pos)) and np.all(np.isfinite(st.heading))
         assert np.all((u >= lim.u_min[idx]) & (u <= lim.u_max[idx]))
         assert np.all(np.abs(om) <= lim.omega_max[idx])

@@ -103,7 +103,7 @@ def test_state_zeroes_finished_slots_and_tracks_motion():
     s = env.state().reshape(2, STATE_FEATURES)
     np.testing.assert_array_equal(s[0], 0.0)
     st = env.traffic
-    np.testing.assert_allclose(s[1, :3], st.pos[1], atol=1e-6)  # unit sphere at the origin
+    np.testing.assert_allclose(s[1, :3], st.pos[0, 1], atol=1e-6)  # unit sphere at the origin
     assert s[1, 12] == 1.0
 
 
@@ -156,11 +156,7 @@ def test_env_state_matches_batched_function():
     env = nfair_env.parallel_env(scenario="random_atc")
     env.reset(seed=2)
     env.step({a: np.full(3, 0.5, np.float32) for a in env.agents})
-    st, sc = env.traffic, env.scenario
-    traffic = Traffic(pos=st.pos[None], heading=st.heading[None], u=st.u[None], w=st.w[None],
-                      omega=st.omega[None], active=st.active[None], goal=st.goal[None],
-                      goal_heading=st.goal_heading[None], time=np.zeros(1), steps=np.ones(1, np.int64),
-                      age=np.ones((1, st.n), np.int64))
+    traffic, sc = env.traffic, env.scenario  # the env's traffic is a batch of one
     np.testing.assert_array_equal(env.state(), global_state_from(traffic, ScenarioBatch.from_scenarios([sc]))[0])
 
 
@@ -199,7 +195,7 @@ def test_keep_finished_agents_freezes_and_masks():
         assert env.agents == env.possible_agents
     assert last is not None and last[4]["aircraft_0"]["active"] is False
     assert last[4]["aircraft_0"]["outcome"] == "arrived"
-    frozen_obs, frozen_pos = last[0]["aircraft_0"], env.traffic.pos[0].copy()
+    frozen_obs, frozen_pos = last[0]["aircraft_0"], env.traffic.pos[0, 0].copy()
     n_after = 0
     while env.agents:  # ends at max_steps = 60
         assert env.agents == env.possible_agents
@@ -209,7 +205,7 @@ def test_keep_finished_agents_freezes_and_masks():
         assert rew["aircraft_0"] == 0.0 and term["aircraft_0"] and not trunc["aircraft_0"]
         assert info["aircraft_0"] == {"active": False}
         np.testing.assert_array_equal(obs["aircraft_0"], frozen_obs)
-        np.testing.assert_array_equal(env.traffic.pos[0], frozen_pos)
+        np.testing.assert_array_equal(env.traffic.pos[0, 0], frozen_pos)
         assert n_after <= 60
     assert trunc["aircraft_1"] and not term["aircraft_1"] and info["aircraft_1"]["outcome"] == "truncated"
     assert "episode_metrics" in info["aircraft_1"]

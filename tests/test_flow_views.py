@@ -63,7 +63,7 @@ def test_empty_sky_between_flights_is_not_the_episode_end():
     assert env.agents == [] and not env.episode_over
     for k in range(3):  # steps 7, 8, 9: nobody flies, time runs
         assert env.step({}) == ({}, {}, {}, {}, {})
-        assert env.traffic.time == ARRIVE + 1 + k
+        assert env.traffic.time[0] == ARRIVE + 1 + k
     obs, _, _, _, infos = env.step({})  # step 10: flight 1 enters
     assert list(obs) == ["flight_1"] and infos["flight_1"]["entered"] and env.agents == ["flight_1"]
     with pytest.raises(ValueError, match="missing"):
@@ -78,7 +78,7 @@ def test_sequential_evaluator_crosses_the_gap():
 
     env = nfair_env.parallel_env(scenario=two_flights(ARRIVE + 4))
     rec = run_episode(env, DirectPolicy(), seed=0)
-    assert env.episode_over and env.traffic.time == 2 * ARRIVE + 4
+    assert env.episode_over and env.traffic.time[0] == 2 * ARRIVE + 4
     assert rec["metrics"]["flights"] == 2 and rec["metrics"]["arrival_share"] == 1.0
 
 
@@ -216,7 +216,7 @@ def test_vector_env_on_flows_is_the_single_env_per_seed():
         obs, rew, term, trunc, info = venv.step(a)
         for b, e in enumerate(envs):
             o, r, _, _, inf = e.step({x: a[b, e.agent_index(x)] for x in e.agents})
-            np.testing.assert_array_equal(venv.traffic.pos[b], e.traffic.pos)
+            np.testing.assert_array_equal(venv.traffic.pos[b], e.traffic.pos[0])
             for x, i in inf.items():
                 assert info["flight"][b, i["slot"]] == (i["flight"] if x in e.agents else -1) or term[b, i["slot"]] \
                     or trunc[b, i["slot"]]

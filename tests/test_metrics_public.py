@@ -157,15 +157,15 @@ def test_respawn_places_a_rotated_copy_of_the_route():
     _finish_slot0(env)
     placed = env.respawn(np.array([0]))
     assert placed.tolist() == [True] and "aircraft_0" in env.agents
-    t = env.traffic
+    t = env.traffic  # a batch of one
     sc = env.scenario
     # rotated about the vertical axis through the centre: radius, altitude, route length kept
-    assert np.hypot(*t.pos[0, :2]) == pytest.approx(0.5) and t.pos[0, 2] == pytest.approx(0.1)
-    assert np.linalg.norm(t.goal[0] - t.pos[0]) == pytest.approx(0.05)
-    ang = math.atan2(t.pos[0, 1], t.pos[0, 0])
-    assert math.remainder(t.heading[0] - (sc.start_heading[0] + ang), 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
-    assert t.u[0] == pytest.approx(UD) and t.w[0] == 0 and t.omega[0] == 0
-    d = t.pos[0] - t.pos[1]
+    assert np.hypot(*t.pos[0, 0, :2]) == pytest.approx(0.5) and t.pos[0, 0, 2] == pytest.approx(0.1)
+    assert np.linalg.norm(t.goal[0, 0] - t.pos[0, 0]) == pytest.approx(0.05)
+    ang = math.atan2(t.pos[0, 0, 1], t.pos[0, 0, 0])
+    assert math.remainder(t.heading[0, 0] - (sc.start_heading[0] + ang), 2 * math.pi) == pytest.approx(0.0, abs=1e-9)
+    assert t.u[0, 0] == pytest.approx(UD) and t.w[0, 0] == 0 and t.omega[0, 0] == 0
+    d = t.pos[0, 0] - t.pos[0, 1]
     assert max(np.hypot(d[0], d[1]) / 0.05, abs(d[2]) / 0.05) >= 2.0
     with pytest.raises(ValueError, match="still active"):
         env.respawn(np.array([0]))
@@ -180,4 +180,4 @@ def test_respawn_failure_leaves_the_slot_empty():
     _finish_slot0(env)
     placed = env.respawn(np.array([0]), max_tries=7)
     assert placed.tolist() == [False]
-    assert env.agents == ["aircraft_1"] and not env.traffic.active[0]
+    assert env.agents == ["aircraft_1"] and not env.traffic.active[0, 0]

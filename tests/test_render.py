@@ -127,7 +127,7 @@ def test_loss_of_separation_is_highlighted_red():
     found = False
     for _ in range(400):  # head-on at ~2 x 230 m/s over 80 NM: LoS within ~300 s
         env.step({a: np.zeros(3) for a in env.agents})
-        flags, pairs = render.los_flags(env.traffic.pos, env.scenario.sep_h, env.scenario.sep_v, env.traffic.active)
+        flags, pairs = render.los_flags(env.traffic.pos[0], env.scenario.sep_h, env.scenario.sep_v, env.traffic.active[0])
         if pairs:
             found = True
             break

@@ -123,7 +123,7 @@ def test_evaluate_seeds_takes_the_batched_path_for_schedules():
 def test_controls_need_the_simulator():
     model = _ConstantModel(0, 10)
     ctl = BatchedScheduleController(model, "mvp-params", decision_every=10)
-    with pytest.raises(ValueError, match="sim="):
+    with pytest.raises(ValueError, match="observe="):
         ctl.controls(None, None)
 
 

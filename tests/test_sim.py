@@ -1,5 +1,7 @@
 """The batched simulator: copy-by-copy equivalence with the single env, autoreset, seeding, respawn."""
 
+import copy
+
 import numpy as np
 import pytest
 
@@ -19,15 +21,15 @@ def _run_single(name, seed, actions, **kw):
     """One env episode under the given per-step actions (T, N, 3); per-step records."""
     env = nfair_env.parallel_env(name, max_steps=MAX_STEPS, **_scenario_kwargs(name), **kw)
     obs, _ = env.reset(seed=seed)
-    rec = {"obs": [env.observe_slots()], "pos": [env.traffic.pos.copy()], "heading": [env.traffic.heading.copy()],
+    rec = {"obs": [env.observe_slots()], "pos": [env.traffic.pos[0].copy()], "heading": [env.traffic.heading[0].copy()],
            "rew": [], "term": [], "trunc": []}
     for t in range(actions.shape[0]):  # bounded by the episode (MAX_STEPS)
         if not env.agents:
             break
         o, r, te, tr, _ = env.step_slots(actions[t])
         rec["obs"].append(o)
-        rec["pos"].append(env.traffic.pos.copy())
-        rec["heading"].append(env.traffic.heading.copy())
+        rec["pos"].append(env.traffic.pos[0].copy())
+        rec["heading"].append(env.traffic.heading[0].copy())
         rec["rew"].append(r)
         rec["term"].append(te)
         rec["trunc"].append(tr)
@@ -76,7 +78,7 @@ def test_int_seed_is_seed_plus_copy_index():
     for b in range(3):
         env = nfair_env.parallel_env("random", n_aircraft=4)
         env.reset(seed=100 + b)
-        np.testing.assert_array_equal(a.traffic.pos[b], env.traffic.pos)
+        np.testing.assert_array_equal(a.traffic.pos[b], env.traffic.pos[0])
     with pytest.raises(ValueError, match="seed"):
         a.reset(seed=[1, 2])
     with pytest.raises(ValueError, match="seed"):
@@ -298,7 +300,9 @@ def test_direct_policy_dead_beats_over_the_held_time():
     a_batch = controls_to_actions(c[:, 0], c[:, 1], c[:, 2], venv.scenarios.limits.row(0))
     a_env = np.stack([pol.act(env)[a] for a in env.agents])
     np.testing.assert_array_equal(a_batch, a_env)
-    c1 = pol.controls(venv.traffic, venv.scenarios, hold_time=venv.scenarios.dt)[0]
+    one_dt = copy.copy(venv.scenarios)  # the hold time is the scenarios': a 1-dt one
+    one_dt.hold_time = venv.scenarios.dt
+    c1 = pol.controls(venv.traffic, one_dt)[0]
     assert np.all(np.abs(c1[:, 2]) >= np.abs(c[:, 2]))  # a 1-dt horizon turns at least as hard
 
 

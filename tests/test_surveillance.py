@@ -18,7 +18,7 @@ import pytest
 from nfair_env.config import EnvConfig
 from nfair_env.dynamics import controls_to_actions
 from nfair_env.observations import OWN_DIM
-from nfair_env.sim import Simulator
+from nfair_env.sim import Picture, Simulator
 from nfair_env.surveillance import PRESETS, RAYLEIGH_95, BroadcastPicture, SurveillanceConfig, make_surveillance
 from nfair_env.validation import InputError
 
@@ -37,8 +37,7 @@ def _sim(surv="perfect", b=2, scenario="random_atc", options=ATC5, seed=10000, *
 def _force_picture(sim: Simulator, cfg: SurveillanceConfig) -> None:
     """Run the broadcast model with ``cfg`` even where the simulator would skip it (perfect)."""
     sim.picture = BroadcastPicture(cfg, sim.num_envs, sim.n_aircraft, sim.scenarios.dt)
-    sim.traffic.picture_pos = sim.picture.seen_pos
-    sim.traffic.picture_vel = sim.picture.seen_vel
+    sim.traffic.picture = Picture(sim.picture.seen_pos, sim.picture.seen_vel)
     for b in range(sim.num_envs):
         sim.picture.seed_copy(b, b)
     sim.picture.start(np.arange(sim.num_envs), sim.traffic.pos, sim.traffic.vel, sim.traffic.time)
@@ -125,7 +124,7 @@ def test_bad_surveillance_argument():
 
 def test_perfect_costs_nothing():
     sim = _sim("perfect")
-    assert sim.picture is None and sim.traffic.picture_pos is None
+    assert sim.picture is None and sim.traffic.picture is None
     assert sim.traffic.seen_pos is sim.traffic.pos
 
 
@@ -169,7 +168,7 @@ def test_mvp_ordered_pairs_with_a_true_picture_match_the_unordered_path():
     for _ in range(150):  # bounded
         tr, sb = sim.traffic, sim.scenarios
         ca = pol_a.controls(tr, sb)
-        seen = tr.with_picture(tr.pos.copy(), tr.vel.copy())
+        seen = tr.with_picture(Picture(tr.pos.copy(), tr.vel.copy()))
         cb = pol_b.controls(seen, sb)
         np.testing.assert_allclose(ca, cb, rtol=1e-9, atol=1e-9)
         a = controls_to_actions(ca[..., 0], ca[..., 1], ca[..., 2], sb.limits)
@@ -460,7 +459,7 @@ def test_policies_read_the_picture_for_neighbours_only():
         base = make().controls(tr, sb)
         own_moved = tr.pos.copy()
         own_moved[0, 0] += [5000.0, -3000.0, 100.0]  # aircraft 0's report: only aircraft 1 reads it
-        pic = tr.with_picture(own_moved, tr.vel.copy())
+        pic = tr.with_picture(Picture(own_moved, tr.vel.copy()))
         c = make().controls(pic, sb)
         np.testing.assert_allclose(c[0, 0], base[0, 0], rtol=1e-9, atol=1e-9)  # own state is exact
         assert not np.allclose(c[0, 1], base[0, 1], rtol=1e-6, atol=1e-9), make.__name__
@@ -551,4 +550,4 @@ def test_single_env_path_reads_the_picture_like_the_batch(spec):
 
     env = nfair_env.parallel_env("random_atc", surveillance="adsb", n_aircraft=5)
     env.reset(seed=1)
-    assert env.sim.picture is not None and env.traffic.picture_pos is not None
+    assert env.sim.picture is not None and env.traffic.picture is not None

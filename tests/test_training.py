@@ -44,10 +44,19 @@ class GoalStub:
     def reset(self, env) -> None:
         self.resets += 1
 
+    def controls(self, traffic, scenarios):
+        """The batched protocol (a residual model's reference): (B, N, 3) controls."""
+        lim = scenarios.limits
+        d = traffic.goal - traffic.pos
+        err = wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - traffic.heading)
+        omega = np.clip(0.05 * err, -lim.omega_max, lim.omega_max)
+        return np.stack([np.broadcast_to(lim.u_desired, omega.shape), 0.01 * d[..., 2], omega], axis=-1)
+
     def act(self, env):
-        t, lim = env.traffic, env.scenario.limits
-        d = t.goal - t.pos
-        err = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - t.heading)
+        """A single-env act (not batched: the residual hook flies one per copy, on a CopyView)."""
+        t, lim = env.traffic, env.scenario.limits  # the traffic is a batch of one
+        d = t.goal[0] - t.pos[0]
+        err = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - t.heading[0])
         omega = np.clip(0.05 * err, -lim.omega_max, lim.omega_max)
         a = controls_to_actions(lim.u_desired, 0.01 * d[:, 2], omega, lim)
         return {ag: a[env.agent_index(ag)] for ag in env.agents}
