@@ -679,10 +679,11 @@ class MVPPolicy:
 
         # the intruders as broadcast (nfair_env.surveillance): with a picture, every pair is seen
         # from each ownship (its true state, the intruder's report): ordered pairs
-        picture = traffic.picture is not None
-        if picture:
-            npos = traffic.picture.pos.reshape(bn, 3)
-            nvel = traffic.picture.vel.reshape(bn, 3)
+        pic = traffic.picture
+        picture = pic is not None
+        if pic is not None:
+            npos = pic.pos.reshape(bn, 3)
+            nvel = pic.vel.reshape(bn, 3)
         else:
             npos, nvel = pos, vel
         # ordered pairs (each seen from its ownship): under a picture, or per-aircraft lookaheads

@@ -1,4 +1,4 @@
-"""Saving and loading trained SB3 models, and wrapping them as batched policies (:class:`baselines.base.ObservingPolicy`).
+"""Saving and loading trained SB3 models, and wrapping them as batched policies (``ObservingPolicy``).
 
 A saved model is an SB3 zip plus a JSON sidecar with the same stem (``DIR/model.zip`` +
 ``DIR/model.json``, ``DIR/checkpoints/step_<n>.zip`` + ``step_<n>.json``). The sidecar holds
@@ -327,7 +327,7 @@ class LearnedPolicy:
                     override |= np.asarray(flags, bool)
         if decide:  # the flying slots' actions, held until the next decision
             obs = observe() if base is None else base
-            if self.obs_includes_nf_action:
+            if self.obs_includes_nf_action and ref is not None:
                 obs = np.concatenate([obs, ref.astype(np.float32)], axis=2)
             self._held = np.zeros(active.shape + (3,))
             if active.any():

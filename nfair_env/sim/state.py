@@ -37,7 +37,7 @@ class Picture:
     pos: np.ndarray
     vel: np.ndarray
 
-    def take(self, copies: np.ndarray) -> "Picture":
+    def take(self, copies: slice | np.ndarray) -> "Picture":
         """The rows ``copies`` (an index array; views for a slice)."""
         return Picture(self.pos[copies], self.vel[copies])
 
@@ -201,6 +201,13 @@ class ScenarioBatch:
             substeps (``dt`` for a batch built outside a simulator). Dead-beat guidance divides by it.
         scenario_id: (B,) int64, incremented whenever copy b gets a new scenario.
     """
+
+    lookahead: np.ndarray
+    target_radius: np.ndarray
+    arrival_radius: np.ndarray
+    arrival_heading_tol: np.ndarray
+    sensing_radius: np.ndarray
+    ws_radius: np.ndarray
 
     def __init__(self, n_envs: int, n_aircraft: int, dt: float, units: str) -> None:
         b, n = int(n_envs), int(n_aircraft)
