@@ -145,7 +145,7 @@ def test_global_state_batched_equals_per_copy():
     full = global_state_from(traffic, batch)
     assert full.shape == (b, n * STATE_FEATURES) and full.dtype == np.float32
     for k in range(b):  # B = 2 copies
-        one = Traffic(**{f: getattr(traffic, f)[k:k + 1] for f in traffic.__dataclass_fields__})
+        one = traffic.take(k)  # copy k as a batch of one
         np.testing.assert_array_equal(full[k], global_state_from(one, ScenarioBatch.from_scenarios([scs[k]]))[0])
         assert state_space(n).contains(full[k])
         inactive = ~traffic.active[k]
