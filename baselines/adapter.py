@@ -35,8 +35,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from .base import EnvView
 
 
-def policy_actions(policy: Any, traffic: Traffic, scenarios: ScenarioBatch,
-                   observe: Callable[[], np.ndarray] | None = None) -> np.ndarray:
+def policy_actions(
+    policy: Any, traffic: Traffic, scenarios: ScenarioBatch, observe: Callable[[], np.ndarray] | None = None
+) -> np.ndarray:
     """(B, N, 3) float32 env actions in [-1, 1] of a batched policy (zeros where inactive).
 
     Args:
