@@ -18,6 +18,8 @@ Every action in the box is therefore legal; finite values outside the box are cl
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from .scenarios.base import AircraftLimits
@@ -172,7 +174,7 @@ def controls_to_actions(u: np.ndarray, w: np.ndarray, omega: np.ndarray, limits:
     return np.minimum(np.maximum(np.stack([a0, a1, a2], axis=-1), -1.0), 1.0).astype(np.float32)
 
 
-def flying_actions(controls: np.ndarray, limits: AircraftLimits, active: np.ndarray) -> np.ndarray:
+def flying_actions(controls: np.ndarray, limits: Any, active: np.ndarray) -> np.ndarray:
     """(..., N, 3) float32 actions of packed controls, 0 where an aircraft is not flying.
 
     What a policy's ``controls`` become before a step: :func:`controls_to_actions` of

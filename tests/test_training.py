@@ -44,10 +44,19 @@ class GoalStub:
     def reset(self, env) -> None:
         self.resets += 1
 
+    def controls(self, traffic, scenarios):
+        """The batched protocol (a residual model's reference): (B, N, 3) controls."""
+        lim = scenarios.limits
+        d = traffic.goal - traffic.pos
+        err = wrap_angle(np.arctan2(d[..., 1], d[..., 0]) - traffic.heading)
+        omega = np.clip(0.05 * err, -lim.omega_max, lim.omega_max)
+        return np.stack([np.broadcast_to(lim.u_desired, omega.shape), 0.01 * d[..., 2], omega], axis=-1)
+
     def act(self, env):
-        t, lim = env.traffic, env.scenario.limits
-        d = t.goal - t.pos
-        err = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - t.heading)
+        """A single-env act (not batched: the residual hook flies one per copy, on a CopyView)."""
+        t, lim = env.traffic, env.scenario.limits  # the traffic is a batch of one
+        d = t.goal[0] - t.pos[0]
+        err = wrap_angle(np.arctan2(d[:, 1], d[:, 0]) - t.heading[0])
         omega = np.clip(0.05 * err, -lim.omega_max, lim.omega_max)
         a = controls_to_actions(lim.u_desired, 0.01 * d[:, 2], omega, lim)
         return {ag: a[env.agent_index(ag)] for ag in env.agents}
@@ -268,7 +277,7 @@ def test_untrained_residual_equals_reference(tmp_path):
 @pytest.mark.parametrize("algo,residual,reference", [("ppo", False, STUB), ("sac", True, STUB), ("ppo", True, "nf")])
 def test_train_save_load_evaluate(tmp_path, algo, residual, reference):
     if reference == "nf":
-        pytest.importorskip("baselines.nf_controller")
+        pytest.importorskip("baselines.nf")
     kw = dict(algo_kwargs=TINY_PPO) if algo == "ppo" else dict(
         algo_kwargs=dict(batch_size=32, learning_starts=0, gradient_steps=1, buffer_size=2000))
     env_kwargs = {"substeps": 10, "max_steps": 20}
@@ -391,7 +400,7 @@ def test_cli_helpers(tmp_path, capsys):
 
 
 def test_nf_residual_hook_with_case2_filter():
-    nfc = pytest.importorskip("baselines.nf_controller")
+    nfc = pytest.importorskip("baselines.nf")
     hook = ResidualHook(nfc.NFPolicy, scale=0.3, safety_sep=1.5, safety_case2=True)
     venv = NfairVecEnv("circle_atc", n_envs=1, env_kwargs={"substeps": 10, "n_aircraft": 6, "max_steps": 30},
                        hook=hook, respawn=False, seed=0)

@@ -260,6 +260,7 @@ def _run_meta(
             },
             "schedule": schedule,
             "decision_every": int(config.decision_every),
+            **({"features_extractor": config.features_extractor} if config.features_extractor else {}),
             "cooperation": float(config.cooperation) if schedule is not None else None,
             "log_std_init": (
                 (DEFAULT_LOG_STD if log_std_init is None else float(log_std_init)) if residual else log_std_init
@@ -319,7 +320,7 @@ def _train_run(config: TrainConfig, run: RunOptions) -> TrainResult:
         if algo == "sac":
             load_replay_buffer(model, ckpt_dir, start_from)
     else:
-        model = new_model(algo_class(algo), venv_m, meta, algo_kwargs, tb, run.verbose)
+        model = new_model(algo_class(algo), venv_m, meta, algo_kwargs, tb, run.verbose, venv.sim.obs_dim)
         if residual:
             init_residual_model(model, meta["log_std_init"])
 

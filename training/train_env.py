@@ -136,11 +136,14 @@ def new_model(
     given_algo_kwargs: dict[str, Any] | None,
     tb: str | None,
     verbose: int,
+    obs_dim: int,
 ) -> Any:
     """The untrained SB3 model of a fresh run, with the settings in ``meta`` (updated in place).
 
     PPO's ``batch_size``, unless the caller gave one, shrinks to the largest that divides the
-    rollout (``n_steps * venv.num_envs``); ``meta["algo_kwargs"]`` then records it.
+    rollout (``n_steps * venv.num_envs``); ``meta["algo_kwargs"]`` then records it. With a
+    ``meta["features_extractor"]`` (:mod:`training.attention`, for observations of ``obs_dim``
+    features per aircraft), SB3 gets its class and ``meta["policy_kwargs"]`` its name and kwargs.
 
     Raises:
         InputError: (``algo_kwargs``) SB3 rejected the settings; ``venv`` is closed then.
@@ -150,6 +153,10 @@ def new_model(
     if meta["algo"] == "ppo" and "batch_size" not in (given_algo_kwargs or {}):
         ak["batch_size"] = fitting_batch_size(int(ak["n_steps"]) * venv.num_envs, int(ak["batch_size"]))
         meta["algo_kwargs"] = ak
+    if meta.get("features_extractor"):  # the class for SB3, its name and kwargs for the metadata
+        from .attention import policy_kwargs_for
+
+        pk, meta["policy_kwargs"] = policy_kwargs_for(meta["features_extractor"], pk, obs_dim)
     try:
         return algo_cls(
             "MlpPolicy",
