@@ -164,7 +164,7 @@ def test_wrappers_pass_attributes_and_errors_through():
     with pytest.raises(RuntimeError, match="reset"):
         env.step({})
     env.reset(seed=0)
-    assert env.unwrapped.n_slots == 5 and env.traffic.pos.shape == (5, 3) and env.state().shape == (65,)
+    assert env.unwrapped.n_slots == 5 and env.traffic.pos.shape == (1, 5, 3) and env.state().shape == (65,)
     with pytest.raises(ValueError, match="dict"):
         env.step([0, 0, 0])
 
