@@ -15,7 +15,7 @@ import numpy as np
 
 from nfair_env.conflicts import detect_batch
 from nfair_env.dynamics import clip_controls, wrap_angle
-from nfair_env.sim.kernels import BOUNDARY_TOL, on_vertical_boundary
+from nfair_env.sim.kernels import BOUNDARY_TOL, on_vertical_boundary, pair_zone
 from nfair_env.sim.state import ScenarioBatch, Traffic
 from nfair_env.units import SEP_H_ENROUTE_M
 
@@ -290,15 +290,15 @@ class MVPPolicy:
         look_ac = look_b[copy_of] if look_own is None else look_own  # (B*N,) each ownship's lookahead
         compat = opt.bluesky_compat
         if not compat and gi.shape[0]:  # level pairs on the vertical boundary are separated (#345)
-            sv_p = np.maximum(sep_v[gi], sep_v[gj])
+            sv_p = pair_zone(sep_v[gi], sep_v[gj])
             off = on_vertical_boundary(npos[gj, 2] - pos[gi, 2], nvel[gj, 2] - vel[gi, 2], sv_p,
                                        look_ac[gi], opt.boundary_tol)
             if off.any():
                 k = np.flatnonzero(~off)
                 gi, gj, tcpa, tlos = gi[k], gj[k], tcpa[k], tlos[k]
         # 2. MVP on the sensed conflict pairs
-        rpz = np.maximum(sep_h[gi], sep_h[gj]) * opt.margin_h
-        hpz = np.maximum(sep_v[gi], sep_v[gj]) * opt.margin_v
+        rpz = pair_zone(sep_h[gi], sep_h[gj]) * opt.margin_h
+        hpz = pair_zone(sep_v[gi], sep_v[gj]) * opt.margin_v
         d = npos[gj] - pos[gi]
         vrel = nvel[gj] - vel[gi]
         look_p = look_ac[gi]
@@ -456,7 +456,7 @@ class MVPPolicy:
         vr = cvel[c, :2] - vel[a, :2]
         past = np.einsum("ij,ij->i", d, vr) > 0.0
         hdist = np.hypot(d[:, 0], d[:, 1])
-        rpz = np.maximum(sep_h[a], sep_h[c])
+        rpz = pair_zone(sep_h[a], sep_h[c])
         hor_los = hdist < rpz
         head_c = np.arctan2(cvel[c, 1], cvel[c, 0]) if seen else heading[c]
         bouncing = (np.abs(wrap_angle(heading[a] - head_c)) < BOUNCE_ANGLE) & (hdist < rpz * self.options.margin_h)

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nfair_env.conflicts import ConflictResult, detect
+from nfair_env.sim.kernels import pair_zone
 
 __all__ = [
     "MVPResolution",
@@ -261,8 +262,8 @@ def resolve(
     i, j = pairs[:, 0], pairs[:, 1]
     sh = np.broadcast_to(np.asarray(sep_h, dtype=np.float64), (n,))
     sv = np.broadcast_to(np.asarray(sep_v, dtype=np.float64), (n,))
-    rpz = np.maximum(sh[i], sh[j]) * mh
-    hpz = np.maximum(sv[i], sv[j]) * mv
+    rpz = pair_zone(sh[i], sh[j]) * mh
+    hpz = pair_zone(sv[i], sv[j]) * mv
     vrel = v[j] - v[i]
     pdv, ptv = mvp_pair_dv(p[j] - p[i], vrel, det.tcpa, det.t_in, rpz, hpz, float(lookahead), hod)
     dv, tv = per_aircraft_dv(n, i, j, pdv, ptv, vrel[:, 2] == 0.0)
