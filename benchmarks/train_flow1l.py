@@ -36,6 +36,10 @@ def main() -> None:
     ap.add_argument("--n-envs", type=int, default=4)
     ap.add_argument("--kind", choices=("schedule", "scratch"), default="schedule")
     ap.add_argument("--attention", action="store_true", help="the attention extractor over 16 neighbours")
+    ap.add_argument("--los-weight", type=float, default=None,
+                    help="schedule reward: weight of the LoS term (per LoS second; default the schedule's -2)")
+    ap.add_argument("--left-weight", type=float, default=None,
+                    help="schedule reward: weight of leaving the workspace (default the schedule's -100)")
     ap.add_argument("--out", required=True)
     args = ap.parse_args()
     torch.set_num_threads(1)  # 2 shared cores: more threads only contend
@@ -48,6 +52,10 @@ def main() -> None:
                  "flight_levels": [300], "speed_spread": 0.2}
     if args.kind == "schedule":
         env["reward_weights"] = dict(SCHEDULE_REWARD_WEIGHTS)
+        if args.los_weight is not None:
+            env["reward_weights"]["los"] = args.los_weight
+        if args.left_weight is not None:
+            env["reward_weights"]["left_workspace"] = args.left_weight
     if args.attention:
         env["n_neighbours"] = 16
     cfg = TrainConfig(schedule="mvp-params" if args.kind == "schedule" else None, scenario="flow",
