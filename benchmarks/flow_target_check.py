@@ -142,11 +142,36 @@ def check(result: dict[str, Any], baseline: str = "mvp") -> str:
     return "\n".join(lines) + "\n"
 
 
+def selection_tables(result: dict[str, Any]) -> str:
+    """Each learned model's checkpoint selection (its ``selection.json``) as a markdown table."""
+    lines: list[str] = []
+    for m in [p for p in result["policies"] if p.endswith(".zip")]:
+        sel = Path(m).parent / "selection.json"
+        name = m.replace("/best_model.zip", "")
+        if not sel.exists():
+            lines += [f"**`{name}`**: no checkpoint selection (its final model is scored).", ""]
+            continue
+        d = json.loads(sel.read_text())
+        ref = d["nf"]
+        lines += [f"**`{name}`** on `{d['suite']}` (criterion `{d.get('criterion', 'efficiency')}`; "
+                  f"best: `{d['best']['model']}`)", "",
+                  "| candidate | LoS/h | arrival share | extra distance % | collisions |", "|---|---|---|---|---|"]
+        rows = [(d.get("reference", "reference"), ref)] + [(r["model"], r) for r in d["candidates"]]
+        for label, r in rows:
+            bold = "**" if label == d["best"]["model"] else ""
+            lines.append(f"| {bold}{label}{bold} | {_fmt(r.get('los_per_flight_hour', float('nan')))} | "
+                         f"{_fmt(r.get('arrival_share', float('nan')))} | "
+                         f"{_fmt(r.get('mean_extra_distance', float('nan')))} | {_fmt(r['collisions'])} |")
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("results")
     ap.add_argument("--baseline", default="mvp")
     ap.add_argument("--out", default=None, help="also write the markdown here")
+    ap.add_argument("--selection-out", default=None, help="write the models' checkpoint selections here (markdown)")
     args = ap.parse_args()
     text = check(json.loads(Path(args.results).read_text()), args.baseline)
     print(text)
@@ -154,6 +179,10 @@ def main() -> None:
         from nfair_env.fileio import write_text_atomic
 
         write_text_atomic(args.out, text)
+    if args.selection_out:
+        from nfair_env.fileio import write_text_atomic
+
+        write_text_atomic(args.selection_out, selection_tables(json.loads(Path(args.results).read_text())))
 
 
 if __name__ == "__main__":
