@@ -74,6 +74,30 @@ def _log_scores(run: Path, suite: str) -> dict[int, dict[str, float]]:
     return out
 
 
+def rank_candidates(rows: list[dict[str, Any]], ref: dict[str, Any],
+                    criterion: str = "efficiency") -> tuple[dict[str, Any], list[dict[str, Any]]]:
+    """(best, qualified) among the candidates' scores ``rows`` against the reference's ``ref``.
+
+    "efficiency": qualified = no collisions and no more LoS events than the reference; best = the
+    most path-efficient qualified one (if none qualifies: the one with the fewest LoS).
+    "los": qualified = no collisions and an arrival share (flows; else arrival rate) at least the
+    reference's less :data:`ARRIVAL_SLACK`; best = the fewest LoS per flight hour (flows; else
+    LoS events), then the most path-efficient (if none qualifies: the same ranking over all).
+    """
+    if criterion == "los":
+        flow = ref.get("los_per_flight_hour") is not None and all(
+            r.get("los_per_flight_hour") is not None for r in rows)
+        ref_arrival = _los_arrival(ref, flow)[1]
+        ok = [r for r in rows if r["collisions"] == 0 and _los_arrival(r, flow)[1] >= ref_arrival - ARRIVAL_SLACK]
+        best = min(ok or rows, key=lambda r: (_los_arrival(r, flow)[0], -(r["mean_path_efficiency"] or 0.0)))
+        return best, ok
+    if criterion != "efficiency":
+        raise InputError("criterion", f"criterion must be 'efficiency' or 'los', got {criterion!r}")
+    ok = [r for r in rows if r["collisions"] == 0 and r["los_count"] <= ref["los_count"]]
+    pool = ok or sorted(rows, key=lambda r: r["los_count"])[:1]
+    return max(pool, key=lambda r: (r["mean_path_efficiency"] or 0.0)), ok
+
+
 def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = True,
                 from_log: bool = False, trust_code: bool = False) -> dict[str, Any]:
     """Evaluate a run's checkpoints and final model on ``suite`` (or read their evaluations from
@@ -112,17 +136,7 @@ def select_best(run_dir: str | Path, suite: str = "atc5-val", progress: bool = T
         raise InputError("run", f"{run}: no checkpoint has an evaluation on {suite} in eval_log.jsonl "
                                 "(train with --eval-suite, or select without --from-log)")
     criterion = SUITE_CRITERION.get(suite, "efficiency")
-    if criterion == "los":
-        flow = nf.get("los_per_flight_hour") is not None and all(
-            r.get("los_per_flight_hour") is not None for r in rows)
-        ref_arrival = _los_arrival(nf, flow)[1]
-        ok = [r for r in rows if r["collisions"] == 0 and _los_arrival(r, flow)[1] >= ref_arrival - ARRIVAL_SLACK]
-        pool = ok or rows
-        best = min(pool, key=lambda r: (_los_arrival(r, flow)[0], -(r["mean_path_efficiency"] or 0.0)))
-    else:
-        ok = [r for r in rows if r["collisions"] == 0 and r["los_count"] <= nf["los_count"]]
-        pool = ok or sorted(rows, key=lambda r: r["los_count"])[:1]
-        best = max(pool, key=lambda r: (r["mean_path_efficiency"] or 0.0))
+    best, ok = rank_candidates(rows, nf, criterion)
     src = run / best["model"]
     meta = read_sidecar(src, warn=False)
     # the zip holds its metadata, so best_model.zip is complete the moment it appears
