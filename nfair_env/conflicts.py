@@ -637,7 +637,7 @@ def min_normalised_separation(
 # Batched detection: B independent copies, optional ownship / intruder split
 # ----------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
-class BatchConflictResult:
+class BatchConflictResult(ConflictResult):
     """Output of :func:`detect_batch`. All arrays are read-only.
 
     Pairs are flat slot indices ``(b N + i, b N + j)`` of two slots of one copy b; unordered
@@ -654,25 +654,8 @@ class BatchConflictResult:
         n_candidates: pairs examined after spatial pruning (diagnostic).
     """
 
-    n: int
-    ordered: bool
-    los_pairs: np.ndarray
-    conflict_pairs: np.ndarray
-    tcpa: np.ndarray
-    dcpa: np.ndarray
-    t_in: np.ndarray
-    t_out: np.ndarray
-    n_candidates: int = 0
-
-    @property
-    def n_los(self) -> int:
-        """Number of (unordered or ordered) pairs in loss of separation."""
-        return int(self.los_pairs.shape[0])
-
-    @property
-    def n_conflicts(self) -> int:
-        """Number of (unordered or ordered) pairs in conflict (LoS pairs included)."""
-        return int(self.conflict_pairs.shape[0])
+    n: int = 0
+    ordered: bool = False
 
     @property
     def conflict_copy(self) -> np.ndarray:
@@ -861,7 +844,7 @@ def detect_batch(
             t_slot = None
         t_max = float(t_copy.max()) if b else 1.0
 
-    empty = BatchConflictResult(n, ordered, _EMPTY_PAIRS, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, 0)
+    empty = BatchConflictResult(_EMPTY_PAIRS, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, 0, n, ordered)
     if n < 2 or not act.any():
         return empty
 
@@ -889,7 +872,7 @@ def detect_batch(
         gi, gj = _tree_candidates(mo, mn, own_i, intr_i, copy, r, ordered)  # unsorted: sorted below
     n_cand = int(gi.shape[0])
     if n_cand == 0:
-        return BatchConflictResult(n, ordered, _EMPTY_PAIRS, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, 0)
+        return BatchConflictResult(_EMPTY_PAIRS, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, 0, n, ordered)
 
     if v is None:  # loss of separation only: the exact LoS test of _exact_tests
         d = pn[:, gj] - p[:, gi]
@@ -897,7 +880,7 @@ def detect_batch(
         H = _pair_max2(sv, sv, gi, gj)
         li = np.flatnonzero((_horizontal_distance(d[0], d[1]) < R) & (np.abs(d[2]) < H))
         los, _ = _sorted_pairs(gi.take(li), gj.take(li), b * n, presorted=dense)
-        return BatchConflictResult(n, ordered, los, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
+        return BatchConflictResult(los, _EMPTY_PAIRS, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand, n, ordered)
 
     # ---- floors and lookahead per pair (scalars where every copy shares one) ----
     cp = gi // n
@@ -924,7 +907,7 @@ def detect_batch(
     if order is not None:
         ci = ci.take(order)
     if ci.shape[0] == 0:
-        return BatchConflictResult(n, ordered, los, conf, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand)
+        return BatchConflictResult(los, conf, _EMPTY_F, _EMPTY_F, _EMPTY_F, _EMPTY_F, n_cand, n, ordered)
     return BatchConflictResult(
         n=n,
         ordered=ordered,
