@@ -722,7 +722,8 @@ def _tree_candidates(
     coordinate ``b L`` with ``L > r``, so no pair of two copies is ever within ``r``.
     """
     L = 2.0 * r + 1.0
-    ext = lambda m, s: np.column_stack([m[s], copy[s] * L])  # noqa: E731
+    one_copy = copy.shape[0] == 0 or copy[-1] == copy[0]  # one copy: a 2D tree (the extra coordinate is constant)
+    ext = (lambda m, s: m[s]) if one_copy else (lambda m, s: np.column_stack([m[s], copy[s] * L]))  # noqa: E731
     if not ordered:
         i, j = _tree_pairs(ext(mo, own), r)
         return own.take(i), own.take(j)
