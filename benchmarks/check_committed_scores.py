@@ -6,6 +6,7 @@ nothing unpickled) on SUITE and compares every episode's metrics, and the summar
 difference.
 
     python benchmarks/check_committed_scores.py atc10/schedule-mvp-s1=models/learned/schedule_mvp_s1/best_model.zip
+    python benchmarks/check_committed_scores.py atc5/mvp=mvp atc5/nf=nf   # reference rows, by name
 """
 
 from __future__ import annotations
@@ -57,7 +58,10 @@ def main(argv: list[str] | None = None) -> int:
         suite, name = where.split("/", 1)
         old = json.loads((ROOT / "models" / "scoreboard" / suite / name / "results.json").read_text())
         t0 = time.perf_counter()
-        new = evaluate_suite(str(ROOT / model), suite, progress=False)
+        from baselines.registry import REFERENCE_POLICIES
+
+        spec = model if model in REFERENCE_POLICIES else str(ROOT / model)  # a reference resolver by name
+        new = evaluate_suite(spec, suite, progress=False)
         diff = first_difference(new, old)
         bad += diff is not None
         print(f"| {suite} | {name} | `{model}` | {len(new['episodes'])} | {'identical' if diff is None else diff} | "
